@@ -1,0 +1,157 @@
+"""The result of a simulation: node positions per frame, with a status that says whether it is usable."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from growth.atomic import atomic_output
+from growth.nodes import NodeTree
+
+__all__ = ["Motion", "SwayStatus", "SwayDivergedError"]
+
+MOTION_FORMAT = "treesway.motion/1"
+
+
+class SwayStatus(str, Enum):
+    """Outcome of a simulation run."""
+
+    OK = "ok"
+    DIVERGED = "diverged"
+
+
+class SwayDivergedError(RuntimeError):
+    """Raised by :meth:`Motion.raise_for_status` for a run that did not finish."""
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """Node positions sampled at frames, for one NodeTree.
+
+    Attributes:
+        node_tree: the tree the motion belongs to.
+        frame_time: [s], shape (frame_count,); strictly increasing.
+        frame_position: [m], shape (frame_count, node_count, 3). For a diverged run only the frames
+            before the failure are kept (all finite).
+        frame_rate: [1/s]; frames per second the motion was sampled at.
+        status: ``SwayStatus.OK`` or ``SwayStatus.DIVERGED``.
+        message: for a failure, when, where and what to try; empty when ok.
+        fail_time: [s], simulation time of the failure (None when ok).
+        fail_node: index of the node where the failure showed first (None when ok).
+        max_stretch: largest relative stretch |l - l0| / l0 of any node segment over the run
+            (unitless), so an over-soft "rubber branch" is visible.
+        settings: plain-data record of how the motion was made (model reading, integrator, step,
+            wind, ...), carried into exported files.
+    """
+
+    node_tree: NodeTree
+    frame_time: np.ndarray
+    frame_position: np.ndarray
+    frame_rate: float
+    status: SwayStatus = SwayStatus.OK
+    message: str = ""
+    fail_time: float | None = None
+    fail_node: int | None = None
+    max_stretch: float = 0.0
+    settings: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t = np.array(self.frame_time, dtype=np.float64).reshape(-1)
+        x = np.array(self.frame_position, dtype=np.float64)
+        n = self.node_tree.node_count
+        if x.ndim != 3 or x.shape[1:] != (n, 3) or x.shape[0] != t.shape[0]:
+            raise ValueError(
+                f"Motion.frame_position must have shape ({t.shape[0]}, {n}, 3), got {x.shape}"
+            )
+        if t.size > 1 and np.any(np.diff(t) <= 0):
+            raise ValueError("Motion.frame_time must be strictly increasing")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("Motion.frame_position holds non-finite values (a diverged run must be cut)")
+        if not self.frame_rate > 0:
+            raise ValueError(f"Motion.frame_rate must be > 0, got {self.frame_rate!r}")
+        object.__setattr__(self, "status", SwayStatus(self.status))
+        t.setflags(write=False)
+        x.setflags(write=False)
+        object.__setattr__(self, "frame_time", t)
+        object.__setattr__(self, "frame_position", x)
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.frame_time.shape[0])
+
+    @property
+    def ok(self) -> bool:
+        return self.status is SwayStatus.OK
+
+    def raise_for_status(self) -> "Motion":
+        """Return self when ok, else raise :class:`SwayDivergedError` with the message."""
+        if not self.ok:
+            raise SwayDivergedError(self.message or f"simulation {self.status.value}")
+        return self
+
+    def displacement(self) -> np.ndarray:
+        """Node displacement from rest per frame [m], shape (frame_count, node_count, 3)."""
+        return self.frame_position - self.node_tree.node_position[None]
+
+    # -- files ---------------------------------------------------------------------------------
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the motion and its tree to a ``.npz`` file (atomically)."""
+        meta = {
+            "format": MOTION_FORMAT,
+            "frame_rate": self.frame_rate,
+            "status": self.status.value,
+            "message": self.message,
+            "fail_time": self.fail_time,
+            "fail_node": self.fail_node,
+            "max_stretch": self.max_stretch,
+            "settings": self.settings,
+            "node_tree": self.node_tree.to_dict(),
+        }
+        with atomic_output(path, suffix=".npz") as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(
+                    fh,
+                    frame_time=self.frame_time,
+                    frame_position=self.frame_position,
+                    meta=np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8),
+                )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Motion":
+        """Read a motion written by :meth:`save`.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: the file is not a treesway motion (message names the file).
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"motion file {str(p)!r} does not exist")
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                meta = json.loads(bytes(data["meta"]).decode("utf-8"))
+                frame_time = data["frame_time"]
+                frame_position = data["frame_position"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"{p}: not a treesway motion file ({exc})") from None
+        if meta.get("format") != MOTION_FORMAT:
+            raise ValueError(f"{p}: not a treesway motion file (format {meta.get('format')!r})")
+        tree = NodeTree.from_dict(meta["node_tree"], source=str(p))
+        return cls(
+            node_tree=tree,
+            frame_time=frame_time,
+            frame_position=frame_position,
+            frame_rate=meta["frame_rate"],
+            status=SwayStatus(meta["status"]),
+            message=meta["message"],
+            fail_time=meta["fail_time"],
+            fail_node=meta["fail_node"],
+            max_stretch=meta["max_stretch"],
+            settings=meta["settings"],
+        )
