@@ -1,0 +1,475 @@
+"""Preview pictures of a sway: side views at several moments, a top view of tip paths, an animated GIF."""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from growth.atomic import atomic_output
+from growth.nodes import NodeTree
+from sway.motion import Motion
+
+__all__ = [
+    "PreviewReport",
+    "skeleton_point_position",
+    "sway_direction",
+    "render_preview",
+    "render_gif",
+    "write_preview",
+]
+
+# Colours: wood, the rest pose behind each moment, the ground.
+_WOOD = "#5b3a21"
+_GHOST = "#c9c9c9"
+_GROUND = "#7a8b5a"
+_MIN_LINE_WIDTH = 0.35  # [pt]; twigs thinner than this would vanish from the picture
+_MAX_GIF_FRAMES = 120
+
+
+@dataclass(frozen=True)
+class PreviewReport:
+    """What a preview drew.
+
+    Attributes:
+        path: the file written.
+        moment_time: [s], shape (moment_count,); the times drawn side by side (PNG) or every frame
+            time drawn (GIF).
+        max_tip_displacement: [m]; largest distance of any branch tip from its rest position.
+        tip_scale: factor the tip paths of the top view are magnified by (1 for the GIF).
+    """
+
+    path: Path
+    moment_time: np.ndarray
+    max_tip_displacement: float
+    tip_scale: float
+
+
+def _minimal_rotation(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``u`` by the shortest-arc rotation taking unit ``a`` onto unit ``b`` (rowwise).
+
+    Args:
+        a: shape (k, 3), unit vectors.
+        b: shape (k, 3), unit vectors.
+        u: shape (k, 3), vectors to rotate.
+    """
+    v = np.cross(a, b)
+    c = np.einsum("ij,ij->i", a, b)
+    # Rodrigues in the form R u = c u + v x u + v (v.u) / (1 + c); near-opposite vectors (c -> -1)
+    # do not occur between two frames of a sway, so clamp the denominator instead of branching.
+    k = 1.0 / np.maximum(1.0 + c, 1e-12)
+    return c[:, None] * u + np.cross(v, u) + v * (np.einsum("ij,ij->i", v, u) * k)[:, None]
+
+
+def skeleton_point_position(tree: NodeTree, node_position: np.ndarray) -> np.ndarray:
+    """Skeleton point positions that follow the nodes: each point rides rigidly on its node segment.
+
+    A point on segment ``parent[n] -> n`` is carried by the segment's translation and by the
+    shortest-arc rotation of the rest segment onto its current direction (roll is not drawn).
+
+    Args:
+        tree: the node tree (with its skeleton).
+        node_position: [m], shape (node_count, 3); current node positions.
+
+    Returns:
+        [m], shape (point_count, 3).
+    """
+    x = np.asarray(node_position, dtype=float)
+    if x.shape != tree.node_position.shape:
+        raise ValueError(f"node_position must have shape {tree.node_position.shape}, got {x.shape}")
+    rest = tree.node_position
+    parent = tree.node_parent
+    point = tree.skeleton.point_position
+    seg = tree.point_node  # segment (ending at node seg) each point rides on; 0 = the root
+    out = point.copy()
+    moving = seg > 0
+    n = seg[moving]
+    p = parent[n]
+    d0 = rest[n] - rest[p]
+    d1 = x[n] - x[p]
+    d0 /= np.linalg.norm(d0, axis=1, keepdims=True)
+    d1 /= np.maximum(np.linalg.norm(d1, axis=1, keepdims=True), 1e-300)
+    out[moving] = x[p] + _minimal_rotation(d0, d1, point[moving] - rest[p])
+    return out
+
+
+def _tip_nodes(tree: NodeTree) -> np.ndarray:
+    tips = np.flatnonzero(tree.node_child_count == 0)
+    return tips[~tree.node_fixed[tips]]
+
+
+def sway_direction(motion: Motion) -> np.ndarray:
+    """Main horizontal direction of the sway (unit, shape (3,)): the principal axis of tip motion.
+
+    A side view looks across this direction, so the sway shows. Falls back to +X for a tree at rest.
+    """
+    tips = _tip_nodes(motion.node_tree)
+    d = motion.displacement()[:, tips, :2].reshape(-1, 2)
+    if d.shape[0] == 0 or not np.any(d):
+        return np.array([1.0, 0.0, 0.0])
+    cov = d.T @ d
+    w, v = np.linalg.eigh(cov)
+    h = v[:, int(np.argmax(w))]
+    # Point the axis the way the mean displacement goes, so a steady wind blows left to right.
+    if h @ d.mean(axis=0) < 0:
+        h = -h
+    return np.array([h[0], h[1], 0.0])
+
+
+def _segments(tree: NodeTree, point_position: np.ndarray, coords) -> tuple[np.ndarray, np.ndarray]:
+    """2D line segments of the skeleton and their radii, thickest first."""
+    sk = tree.skeleton
+    child = np.arange(1, sk.point_count)
+    par = sk.point_parent[child]
+    a = coords(point_position[par])
+    b = coords(point_position[child])
+    radius = 0.5 * (sk.point_radius[par] + sk.point_radius[child])
+    order = np.argsort(-radius, kind="stable")
+    return np.stack([a, b], axis=1)[order], radius[order]
+
+
+def _line_widths(ax, radius: np.ndarray) -> np.ndarray:
+    """Line widths [pt] that draw a branch of radius [m] at its true width on an equal-aspect axes."""
+    fig = ax.figure
+    fig.canvas.draw()
+    bbox = ax.get_window_extent()
+    x0, x1 = ax.get_xlim()
+    pt_per_m = bbox.width / (x1 - x0) * 72.0 / fig.dpi
+    return np.maximum(2.0 * radius * pt_per_m, _MIN_LINE_WIDTH)
+
+
+def _moment_frames(motion: Motion, moment_count: int) -> np.ndarray:
+    if moment_count < 1:
+        raise ValueError(f"moment_count must be >= 1, got {moment_count!r}")
+    k = min(moment_count, motion.frame_count)
+    return np.unique(np.round(np.linspace(0, motion.frame_count - 1, k)).astype(int))
+
+
+def _check_motion(motion: Motion) -> None:
+    if not isinstance(motion, Motion):
+        raise TypeError(f"motion must be a sway.motion.Motion, got {type(motion).__name__}")
+    if motion.frame_count < 1:
+        raise ValueError("motion has no frames to draw")
+
+
+def _figure_title(motion: Motion, max_tip: float) -> str:
+    s = motion.settings or {}
+    parts = []
+    name = s.get("tree") or s.get("source")
+    if name:
+        parts.append(str(Path(str(name)).name))
+    parts.append(f"{motion.node_tree.node_count} nodes")
+    wind = s.get("wind")
+    if isinstance(wind, dict):
+        wind = wind.get("kind") or wind.get("name")
+    if wind:
+        parts.append(f"{wind} wind")
+    parts.append(f"largest tip sway {max_tip * 100:.1f} cm")
+    if not motion.ok:
+        parts.append(f"DIVERGED at t = {motion.fail_time} s")
+    return "  ·  ".join(parts)
+
+
+def _auto_tip_scale(span: float, max_tip: float) -> float:
+    """Magnification that makes the largest tip path about a quarter of the tree's width (1, 2, 5 steps)."""
+    if max_tip <= 0:
+        return 1.0
+    raw = 0.25 * span / max_tip
+    if raw <= 1.0:
+        return 1.0
+    exp = np.floor(np.log10(raw))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10**exp <= raw:
+            return float(m * 10**exp)
+    return 1.0
+
+
+def render_preview(
+    motion: Motion,
+    path: str | os.PathLike,
+    *,
+    moment_count: int = 6,
+    exaggerate: float = 1.0,
+    tip_scale: float | None = None,
+    width_inches: float = 12.0,
+    dpi: int = 100,
+) -> PreviewReport:
+    """Draw a PNG: the tree from the side at several moments (time left to right) and tip paths from above.
+
+    Args:
+        motion: the sway to draw.
+        path: output ``.png`` (written atomically).
+        moment_count: number of moments side by side (evenly spaced over the motion).
+        exaggerate: factor applied to every displacement in the side views (1 = true scale; the
+            figure says when it is not 1).
+        tip_scale: magnification of the tip paths in the top view; ``None`` picks one so the paths
+            are visible, and labels it.
+        width_inches: figure width [in].
+        dpi: resolution [pixels per inch].
+
+    Returns:
+        A :class:`PreviewReport`.
+    """
+    _check_motion(motion)
+    if not (exaggerate > 0 and np.isfinite(exaggerate)):
+        raise ValueError(f"exaggerate must be a positive number, got {exaggerate!r}")
+    if tip_scale is not None and not (tip_scale > 0 and np.isfinite(tip_scale)):
+        raise ValueError(f"tip_scale must be a positive number or None, got {tip_scale!r}")
+    target = Path(path)
+    if target.suffix.lower() != ".png":
+        raise ValueError(f"preview path must end in .png, got {str(target)!r} (use render_gif for .gif)")
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    tree = motion.node_tree
+    rest = tree.node_position
+    frames = _moment_frames(motion, moment_count)
+    times = motion.frame_time[frames]
+    h = sway_direction(motion)
+    side = lambda p: np.stack([p @ h, p[:, 2]], axis=1)  # noqa: E731  (view across the sway)
+
+    tips = _tip_nodes(tree)
+    disp = motion.displacement()
+    max_tip = float(np.linalg.norm(disp[:, tips], axis=2).max()) if tips.size else 0.0
+
+    # Geometry of every moment (displacements exaggerated for the side views only).
+    rest_pts = tree.skeleton.point_position
+    moment_pts = [
+        skeleton_point_position(tree, rest + exaggerate * disp[f]) for f in frames
+    ]
+    all_h = np.concatenate([side(p)[:, 0] for p in [rest_pts, *moment_pts]])
+    all_z = np.concatenate([side(p)[:, 1] for p in [rest_pts, *moment_pts]])
+    r_max = float(tree.skeleton.point_radius.max())
+    h_lo, h_hi = all_h.min() - r_max, all_h.max() + r_max
+    z_lo, z_hi = min(0.0, all_z.min()), all_z.max() + r_max
+    width = h_hi - h_lo
+    height = z_hi - z_lo
+    gap = 0.25 * max(width, 0.2 * height)
+    pitch = width + gap
+
+    # Top view extent: the rest tree from above.
+    top = lambda p: p[:, :2]  # noqa: E731
+    xy = top(rest_pts)
+    span = float(max(np.ptp(xy[:, 0]), np.ptp(xy[:, 1]), 0.2 * height))
+    scale = _auto_tip_scale(span, max_tip) if tip_scale is None else float(tip_scale)
+
+    strip_w = pitch * len(frames) - gap
+    top_w = span * 1.3
+    fig_w = width_inches
+    strip_frac = strip_w / (strip_w + top_w * 1.25)
+    strip_h_in = fig_w * strip_frac * 0.92 * (height * 1.12) / strip_w
+    fig_h = max(2.8, strip_h_in / 0.72)
+    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
+    ax = fig.add_axes([0.01, 0.16, strip_frac * 0.97, 0.70])
+    ax_top = fig.add_axes([strip_frac + 0.02, 0.16, 1.0 - strip_frac - 0.035, 0.70])
+
+    # --- side views, time running left to right
+    ground_y = 0.0
+    ax.set_xlim(h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap)
+    ax.set_ylim(z_lo - 0.06 * height, z_hi + 0.06 * height)
+    ax.set_aspect("equal", adjustable="box")
+    ax.axis("off")
+    ghost_segs, ghost_r = _segments(tree, rest_pts, side)
+    collections = []
+    for i, (f, pts) in enumerate(zip(frames, moment_pts)):
+        dx = i * pitch
+        g = ghost_segs.copy()
+        g[..., 0] += dx
+        ghost = LineCollection(g, colors=_GHOST, capstyle="round", zorder=1)
+        segs, rad = _segments(tree, pts, side)
+        segs[..., 0] += dx
+        wood = LineCollection(segs, colors=_WOOD, capstyle="round", zorder=2)
+        ax.add_collection(ghost)
+        ax.add_collection(wood)
+        collections.append((ghost, ghost_r))
+        collections.append((wood, rad))
+        ax.text(
+            dx + 0.5 * (h_lo + h_hi), z_lo - 0.05 * height, f"t = {motion.frame_time[f]:.2f} s",
+            ha="center", va="top", fontsize=10, color="#333333", zorder=5,
+        )
+    # The ground hides the round cap of the trunk's base.
+    ax.fill_between([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], ground_y, z_lo - 0.06 * height,
+                    color="white", zorder=3, lw=0)
+    ax.plot([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], [ground_y, ground_y], color=_GROUND, lw=2.0, zorder=4)
+    ax.annotate("", xy=(h_lo + strip_w, z_hi + 0.03 * height), xytext=(h_lo, z_hi + 0.03 * height),
+                arrowprops=dict(arrowstyle="->", color="#888888", lw=1.0))
+    ax.text(h_lo + 0.5 * strip_w, z_hi + 0.045 * height, "time", ha="center", va="bottom", fontsize=9, color="#888888")
+
+    # --- top view: rest tree from above, tip paths coloured by time
+    cx, cy = xy[:, 0].mean(), xy[:, 1].mean()
+    half = 0.65 * span
+    ax_top.set_xlim(cx - half, cx + half)
+    ax_top.set_ylim(cy - half, cy + half)
+    ax_top.set_aspect("equal", adjustable="box")
+    ax_top.set_xticks([])
+    ax_top.set_yticks([])
+    for s in ax_top.spines.values():
+        s.set_color("#bbbbbb")
+    top_segs, top_r = _segments(tree, rest_pts, top)
+    top_wood = LineCollection(top_segs, colors=_GHOST, capstyle="round", zorder=1)
+    ax_top.add_collection(top_wood)
+    import matplotlib.cm as cm
+    from matplotlib.colors import Normalize
+
+    norm = Normalize(vmin=float(motion.frame_time[0]), vmax=float(max(motion.frame_time[-1], motion.frame_time[0] + 1e-9)))
+    if tips.size and motion.frame_count > 1:
+        path_xy = rest[None, tips, :2] + scale * disp[:, tips, :2]  # (frames, tips, 2)
+        a = path_xy[:-1].transpose(1, 0, 2).reshape(-1, 2)
+        b = path_xy[1:].transpose(1, 0, 2).reshape(-1, 2)
+        t_mid = np.tile(0.5 * (motion.frame_time[:-1] + motion.frame_time[1:]), tips.size)
+        paths = LineCollection(np.stack([a, b], axis=1), cmap=cm.viridis, norm=norm, linewidths=1.0, zorder=3)
+        paths.set_array(t_mid)
+        ax_top.add_collection(paths)
+        cbar = fig.colorbar(paths, ax=ax_top, orientation="horizontal", fraction=0.05, pad=0.04)
+        cbar.set_label("time [s]", fontsize=8)
+        cbar.ax.tick_params(labelsize=7)
+    ax_top.plot(rest[tips, 0], rest[tips, 1], ".", color="#444444", ms=1.5, zorder=4)
+    label = "tip paths, from above" + (f"\n(sway ×{scale:g})" if scale != 1 else "")
+    ax_top.set_title(label, fontsize=9, color="#333333")
+    # Scale bar of 1 m (or a tenth of the span for small trees).
+    bar = 10 ** np.floor(np.log10(span / 2))
+    bx, by = cx - 0.9 * half, cy - 0.9 * half
+    ax_top.plot([bx, bx + bar], [by, by], color="#333333", lw=1.5)
+    ax_top.text(bx + 0.5 * bar, by + 0.02 * half, f"{bar:g} m", ha="center", va="bottom", fontsize=7)
+
+    title = _figure_title(motion, max_tip)
+    if exaggerate != 1:
+        title += f"  ·  side views: sway ×{exaggerate:g}"
+    fig.text(0.01, 0.97, title, ha="left", va="top", fontsize=10, color="#222222")
+
+    for coll, rad in collections:
+        coll.set_linewidths(_line_widths(ax, rad))
+    top_wood.set_linewidths(_line_widths(ax_top, top_r))
+
+    with atomic_output(target) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, facecolor="white")
+    return PreviewReport(path=target, moment_time=times, max_tip_displacement=max_tip, tip_scale=scale)
+
+
+def render_gif(
+    motion: Motion,
+    path: str | os.PathLike,
+    *,
+    exaggerate: float = 1.0,
+    height_pixels: int = 360,
+    max_frames: int = _MAX_GIF_FRAMES,
+) -> PreviewReport:
+    """Write an animated GIF of the sway, seen from the side across the main sway direction.
+
+    Args:
+        motion: the sway to animate.
+        path: output ``.gif`` (written atomically).
+        exaggerate: factor applied to every displacement (1 = true scale; the frame says otherwise).
+        height_pixels: picture height [px].
+        max_frames: at most this many frames (every k-th frame is kept; the GIF still plays in
+            real time).
+
+    Returns:
+        A :class:`PreviewReport` (``moment_time`` = the times of the GIF's frames).
+    """
+    _check_motion(motion)
+    if not (exaggerate > 0 and np.isfinite(exaggerate)):
+        raise ValueError(f"exaggerate must be a positive number, got {exaggerate!r}")
+    if int(max_frames) < 1:
+        raise ValueError(f"max_frames must be >= 1, got {max_frames!r}")
+    target = Path(path)
+    if target.suffix.lower() != ".gif":
+        raise ValueError(f"animation path must end in .gif, got {str(target)!r}")
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    tree = motion.node_tree
+    rest = tree.node_position
+    disp = motion.displacement()
+    stride = max(1, int(np.ceil(motion.frame_count / int(max_frames))))
+    frames = np.arange(0, motion.frame_count, stride)
+    h = sway_direction(motion)
+    side = lambda p: np.stack([p @ h, p[:, 2]], axis=1)  # noqa: E731
+    pts = [skeleton_point_position(tree, rest + exaggerate * disp[f]) for f in frames]
+    all2 = np.concatenate([side(p) for p in [tree.skeleton.point_position, *pts]])
+    r_max = float(tree.skeleton.point_radius.max())
+    h_lo, h_hi = all2[:, 0].min() - r_max, all2[:, 0].max() + r_max
+    z_hi = all2[:, 1].max() + r_max
+    z_lo = min(0.0, all2[:, 1].min())
+    height = z_hi - z_lo
+    pad = 0.08 * height
+    w_m = (h_hi - h_lo) + 2 * pad
+    h_m = height + 2 * pad
+    dpi = 100
+    fig_h = height_pixels / dpi
+    fig_w = max(fig_h * w_m / h_m, 1.5)
+    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.set_xlim(0.5 * (h_lo + h_hi) - 0.5 * fig_w / fig_h * h_m, 0.5 * (h_lo + h_hi) + 0.5 * fig_w / fig_h * h_m)
+    ax.set_ylim(z_lo - pad, z_hi + pad)
+    ax.set_aspect("equal", adjustable="box")
+    ax.axis("off")
+    ax.fill_between([-1e3, 1e3], 0.0, z_lo - 2 * pad, color="white", zorder=3, lw=0)
+    ax.plot([-1e3, 1e3], [0, 0], color=_GROUND, lw=2.0, zorder=4)
+    ghost_segs, ghost_r = _segments(tree, tree.skeleton.point_position, side)
+    ghost = LineCollection(ghost_segs, colors=_GHOST, capstyle="round", zorder=1)
+    ax.add_collection(ghost)
+    wood = LineCollection(ghost_segs, colors=_WOOD, capstyle="round", zorder=2)
+    ax.add_collection(wood)
+    label = ax.text(0.03, 0.97, "", transform=ax.transAxes, ha="left", va="top", fontsize=9, color="#333333")
+    widths = _line_widths(ax, ghost_r)
+    ghost.set_linewidths(widths)
+    images = []
+    for f, p in zip(frames, pts):
+        segs, rad = _segments(tree, p, side)
+        wood.set_segments(segs)
+        wood.set_linewidths(_line_widths_fast(widths, ghost_r, rad))
+        text = f"t = {motion.frame_time[f]:.2f} s"
+        if exaggerate != 1:
+            text += f"  (sway ×{exaggerate:g})"
+        label.set_text(text)
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        images.append(Image.fromarray(rgba[..., :3].copy()).quantize(colors=64, method=Image.Quantize.MEDIANCUT))
+    duration_ms = int(round(1000.0 * stride / motion.frame_rate))
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=max(duration_ms, 20), loop=0)
+    with atomic_output(target) as tmp:
+        tmp.write_bytes(buf.getvalue())
+    max_tip = 0.0
+    tips = _tip_nodes(tree)
+    if tips.size:
+        max_tip = float(np.linalg.norm(disp[:, tips], axis=2).max())
+    return PreviewReport(path=target, moment_time=motion.frame_time[frames], max_tip_displacement=max_tip, tip_scale=1.0)
+
+
+def _line_widths_fast(ref_width: np.ndarray, ref_radius: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Widths for radii on the same axes as a reference (the scale pt/m is shared)."""
+    big = int(np.argmax(ref_radius))
+    if ref_radius[big] <= 0:
+        return np.full(radius.shape, _MIN_LINE_WIDTH)
+    pt_per_m = ref_width[big] / (2.0 * ref_radius[big])
+    return np.maximum(2.0 * radius * pt_per_m, _MIN_LINE_WIDTH)
+
+
+def write_preview(motion: Motion, path: str | os.PathLike, **options) -> PreviewReport:
+    """Write a preview chosen by the file's suffix: ``.png`` (moments + tip paths) or ``.gif`` (animation).
+
+    Raises:
+        ValueError: for another suffix.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix == ".png":
+        return render_preview(motion, path, **options)
+    if suffix == ".gif":
+        return render_gif(motion, path, **options)
+    raise ValueError(f"preview file must end in .png or .gif, got {str(path)!r}")
