@@ -1,0 +1,1196 @@
+"""L-system rules and parallel rewriting of bracketed words, in the notation of ABOP and cpfg.
+
+The rule-file format is documented in ``docs/rules.md``. In short::
+
+    name: honda_2_6a
+    #define r1 0.9
+    angle: 45                    # (degrees at the text edge; TurtleSettings holds radians)
+    derivation length: 10
+    ignore: + - /
+    axiom: A(1,10)
+    A(l,w) : l > 0.01 -> !(w)F(l)[&(45)B(l*r1,w)]/(137.5)A(l*r1,w*0.707)
+    b < a -> b                   # context-sensitive
+    X -> (0.3) F[+X]             # stochastic alternatives, probabilities sum to 1
+    X -> (0.7) F[-X]
+    decomposition:
+    homomorphism:
+
+Rewriting (``derive``) never touches geometry; the turtle (``growth.turtle``) reads the word.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from growth.lsystem_expr import Expression, ExpressionError, RandomSource, compile_expression
+from growth.skeleton import TurtleSettings, WidthMode
+from growth.word import Module
+
+__all__ = [
+    "GrowthLimitError",
+    "LSystem",
+    "Production",
+    "RuleError",
+    "apply_homomorphism",
+    "derive",
+    "load_rules",
+    "parse_rules",
+    "parse_word",
+    "DEFAULT_MAX_MODULES",
+]
+
+DEFAULT_MAX_MODULES = 2_000_000
+# Decomposition and homomorphism rules are applied recursively (cpfg); this many levels at most.
+MAX_RECURSION_DEPTH = 64
+_NEW_MODULE = tuple.__new__
+
+
+class RuleError(ValueError):
+    """A problem in rule text (or in deriving from it), with its place.
+
+    Attributes:
+        message: what is wrong.
+        source: the file name or ``"<rules>"``.
+        line: 1-based line number (0 when the problem has no line).
+        column: 1-based column number (0 when the problem has no column).
+    """
+
+    def __init__(self, message: str, *, source: str = "<rules>", line: int = 0, column: int = 0) -> None:
+        self.message = message
+        self.source = source
+        self.line = line
+        self.column = column
+        super().__init__(f"{source}:{line}:{column}: {message}")
+
+
+class GrowthLimitError(RuleError):
+    """The word grew past the module limit; raised while the next word is built, before memory runs out.
+
+    Attributes:
+        step: the derivation step (1-based) that overflowed (0 for the axiom's decomposition).
+        module_count: how many modules the word held when the limit was hit.
+        limit: the limit (``max_modules``).
+    """
+
+    def __init__(self, message: str, *, step: int, module_count: int, limit: int, **place) -> None:
+        self.step = step
+        self.module_count = module_count
+        self.limit = limit
+        super().__init__(message, **place)
+
+
+# --------------------------------------------------------------------------------------------------
+# Rule data
+
+
+@dataclass(frozen=True)
+class _SuccessorModule:
+    symbol: str
+    params: tuple[Expression, ...]
+    column: int
+    # The finished module when every parameter is constant (shared: modules are immutable).
+    constant: Module | None
+
+
+@dataclass(frozen=True)
+class Production:
+    """One production (or decomposition / homomorphism rule), compiled.
+
+    Attributes:
+        predecessor: the strict predecessor's symbol.
+        params: formal parameter names of the strict predecessor.
+        left: left context, a tuple of (symbol, formal parameter names); empty if none.
+        right: right context, a tuple of (symbol, formal parameter names); may hold ``[``/``]``.
+        condition: the condition, or None (no condition, or ``*``).
+        successor: the successor modules with compiled parameter expressions.
+        probability: the probability of this alternative, or None for a deterministic production.
+        line: 1-based line in the rule text.
+        column: 1-based column of the rule's first character.
+        text: the rule's source text.
+    """
+
+    predecessor: str
+    params: tuple[str, ...]
+    left: tuple[tuple[str, tuple[str, ...]], ...]
+    right: tuple[tuple[str, tuple[str, ...]], ...]
+    condition: Expression | None
+    successor: tuple[_SuccessorModule, ...]
+    probability: float | None
+    line: int
+    column: int
+    text: str
+    key: str = field(default="", repr=False)
+
+    @property
+    def is_context_sensitive(self) -> bool:
+        return bool(self.left or self.right)
+
+
+class _Group:
+    """Productions sharing predecessor, contexts and condition: stochastic alternatives (or one)."""
+
+    __slots__ = (
+        "symbol",
+        "arity",
+        "left",
+        "right",
+        "contextual",
+        "condition",
+        "alternatives",
+        "cumulative",
+        "line",
+        "column",
+    )
+
+    def __init__(self, first: Production) -> None:
+        self.symbol = first.predecessor
+        self.arity = len(first.params)
+        self.left = tuple((s, len(p)) for s, p in first.left)
+        self.right = tuple((s, len(p)) for s, p in first.right)
+        self.contextual = bool(first.left or first.right)
+        self.condition = first.condition.evaluate if first.condition is not None else None
+        self.alternatives: list[Production] = [first]
+        self.cumulative: list[float] = []
+        self.line = first.line
+        self.column = first.column
+
+
+@dataclass(frozen=True)
+class _Table:
+    """Productions indexed by predecessor symbol: symbol -> groups in file order."""
+
+    index: dict[str, tuple[_Group, ...]]
+    contextual: bool
+
+    @classmethod
+    def build(cls, productions: tuple[Production, ...], source: str) -> "_Table":
+        groups: dict[str, _Group] = {}
+        order: list[_Group] = []
+        for p in productions:
+            g = groups.get(p.key)
+            if g is None:
+                g = _Group(p)
+                groups[p.key] = g
+                order.append(g)
+            else:
+                g.alternatives.append(p)
+        for g in order:
+            alts = g.alternatives
+            if len(alts) == 1 and alts[0].probability is None:
+                g.cumulative = [1.0]
+                continue
+            for p in alts:
+                if p.probability is None:
+                    other = alts[0] if alts[0] is not p else alts[1]
+                    raise RuleError(
+                        f"production has the same predecessor, context and condition as line {other.line} "
+                        f"but no probability; give every alternative a probability '(p)' after '->'",
+                        source=source,
+                        line=p.line,
+                        column=p.column,
+                    )
+            total = math.fsum(p.probability for p in alts)
+            if abs(total - 1.0) > 1e-6:
+                lines = ", ".join(str(p.line) for p in alts)
+                raise RuleError(
+                    f"probabilities of the alternatives for {alts[0].text.split('->')[0].strip()!r} "
+                    f"(lines {lines}) sum to {total:.6g}, not 1",
+                    source=source,
+                    line=alts[0].line,
+                    column=alts[0].column,
+                )
+            acc, cum = 0.0, []
+            for p in alts:
+                acc += p.probability
+                cum.append(acc / total)
+            cum[-1] = 1.0
+            g.cumulative = cum
+        index: dict[str, list[_Group]] = {}
+        for g in order:
+            index.setdefault(g.symbol, []).append(g)
+        return cls({s: tuple(v) for s, v in index.items()}, any(g.contextual for g in order))
+
+
+@dataclass(eq=False)
+class LSystem:
+    """A parsed L-system: axiom, rules, and the turtle settings that draw its words.
+
+    Attributes:
+        axiom: the starting word.
+        productions: rewriting rules applied in parallel at every derivation step.
+        decomposition: rules applied recursively after every step (and to the axiom), as in cpfg.
+        homomorphism: interpretation rules applied recursively by ``apply_homomorphism`` only.
+        ignore: symbols skipped when matching contexts.
+        constants: ``#define`` constants, name -> value.
+        derivation_length: default number of derivation steps.
+        seed: default seed of stochastic choices (None: fresh entropy each derivation).
+        turtle: settings of the 3D turtle (angle in radians, lengths in metres).
+        name: short name.
+        description: one-line description.
+        source: where the rules came from (file name or ``"<rules>"``), used in error messages.
+    """
+
+    axiom: list[Module]
+    productions: tuple[Production, ...] = ()
+    decomposition: tuple[Production, ...] = ()
+    homomorphism: tuple[Production, ...] = ()
+    ignore: frozenset[str] = frozenset()
+    constants: dict[str, float] = field(default_factory=dict)
+    derivation_length: int = 0
+    seed: int | None = None
+    turtle: TurtleSettings = field(default_factory=TurtleSettings)
+    name: str = ""
+    description: str = ""
+    source: str = "<rules>"
+    random_source: RandomSource = field(default_factory=RandomSource, repr=False)
+
+    def __post_init__(self) -> None:
+        self.axiom = [m if isinstance(m, Module) else Module(*m) for m in self.axiom]
+        self.ignore = frozenset(self.ignore)
+        if not isinstance(self.derivation_length, int) or self.derivation_length < 0:
+            raise ValueError(f"LSystem.derivation_length must be an int >= 0, got {self.derivation_length!r}")
+        for p in self.decomposition + self.homomorphism:
+            if p.is_context_sensitive:
+                raise RuleError(
+                    "decomposition and homomorphism rules must be context-free",
+                    source=self.source,
+                    line=p.line,
+                    column=p.column,
+                )
+        self._production_table = _Table.build(tuple(self.productions), self.source)
+        self._decomposition_table = _Table.build(tuple(self.decomposition), self.source)
+        self._homomorphism_table = _Table.build(tuple(self.homomorphism), self.source)
+        self._has_cut = any(m.symbol == "%" for m in self.axiom) or any(
+            s.symbol == "%" for p in self.productions + self.decomposition for s in p.successor
+        )
+
+    @property
+    def is_stochastic(self) -> bool:
+        """True if some rule has probabilistic alternatives or uses ``ran``/``nran``."""
+        return any(p.probability is not None for p in self.productions + self.decomposition + self.homomorphism)
+
+
+# --------------------------------------------------------------------------------------------------
+# Derivation
+
+
+def _as_generator(rng, seed) -> np.random.Generator:
+    if rng is None:
+        rng = seed
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None or isinstance(rng, (int, np.integer)):
+        return np.random.default_rng(rng)
+    raise TypeError(f"rng must be a numpy.random.Generator, an int seed or None, got {type(rng).__name__}")
+
+
+def _bracket_match(word) -> list[int]:
+    """For every ``[`` the index of its ``]`` and vice versa; -1 elsewhere (or unmatched)."""
+    match = [-1] * len(word)
+    stack = []
+    push, pop = stack.append, stack.pop
+    for i, m in enumerate(word):
+        s = m[0]
+        if s == "[":
+            push(i)
+        elif s == "]" and stack:
+            j = pop()
+            match[i] = j
+            match[j] = i
+    return match
+
+
+def _bind_context(g: _Group, word, i: int, match: list[int], ignore: frozenset) -> tuple | None:
+    """Match ``g``'s contexts around ``word[i]``; return the bound parameters or None.
+
+    Left context (ABOP p.32, cpfg): walking left, skip ignored symbols and ``[`` (moving from a
+    branch to its mother), and skip whole ``[...]`` branches met at their ``]``.
+    Right context: walking right, skip ignored symbols and lateral ``[...]`` branches; a ``]`` ends
+    the branch and fails the match. A ``[`` in the pattern must meet ``[``; a ``]`` in the pattern
+    skips to the end of the current branch.
+    """
+    values: list[float] = []
+    if g.left:
+        left_values = []
+        k = i - 1
+        for sym, arity in reversed(g.left):
+            while k >= 0:
+                s = word[k][0]
+                if s in ignore or s == "[":
+                    k -= 1
+                elif s == "]":
+                    k = match[k] - 1 if match[k] >= 0 else -1
+                else:
+                    break
+            if k < 0:
+                return None
+            m = word[k]
+            if m[0] != sym or len(m[1]) != arity:
+                return None
+            left_values.append(m[1])
+            k -= 1
+        for params in reversed(left_values):
+            values.extend(params)
+    values.extend(word[i][1])
+    if g.right:
+        n = len(word)
+        k = i + 1
+        for sym, arity in g.right:
+            if sym == "[":
+                while k < n and word[k][0] in ignore:
+                    k += 1
+                if k >= n or word[k][0] != "[":
+                    return None
+                k += 1
+                continue
+            if sym == "]":
+                depth = 0
+                while k < n:
+                    s = word[k][0]
+                    if s == "[":
+                        depth += 1
+                    elif s == "]":
+                        if depth == 0:
+                            break
+                        depth -= 1
+                    k += 1
+                if k >= n:
+                    return None
+                k += 1
+                continue
+            while k < n:
+                s = word[k][0]
+                if s in ignore:
+                    k += 1
+                elif s == "[":
+                    k = match[k] + 1 if match[k] >= 0 else n
+                else:
+                    break
+            if k >= n:
+                return None
+            m = word[k]
+            if m[0] != sym or len(m[1]) != arity:
+                return None
+            values.extend(m[1])
+            k += 1
+    return tuple(values)
+
+
+def _emit(p: Production, env: tuple, out: list) -> None:
+    append = out.append
+    for item in p.successor:
+        c = item.constant
+        if c is not None:
+            append(c)
+            continue
+        fns = item.params
+        if len(fns) == 1:
+            append(_NEW_MODULE(Module, (item.symbol, (fns[0].evaluate(env),))))
+        elif len(fns) == 2:
+            append(_NEW_MODULE(Module, (item.symbol, (fns[0].evaluate(env), fns[1].evaluate(env)))))
+        else:
+            append(_NEW_MODULE(Module, (item.symbol, tuple([f.evaluate(env) for f in fns]))))
+
+
+def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str) -> list:
+    """One parallel rewriting step of ``word`` with ``table``."""
+    index = table.index
+    get = index.get
+    ignore = ls.ignore
+    rs = ls.random_source
+    match = _bracket_match(word) if table.contextual else None
+    out: list = []
+    append = out.append
+    g = None
+    i = 0
+    try:
+        for i, m in enumerate(word):
+            groups = get(m[0])
+            if groups is None:
+                append(m)
+                continue
+            params = m[1]
+            for g in groups:
+                if g.arity != len(params):
+                    continue
+                if g.contextual:
+                    env = _bind_context(g, word, i, match, ignore)
+                    if env is None:
+                        continue
+                else:
+                    env = params
+                if g.condition is not None and not g.condition(env):
+                    continue
+                alts = g.alternatives
+                p = alts[0] if len(alts) == 1 else alts[bisect.bisect_right(g.cumulative, rs.random())]
+                _emit(p, env, out)
+                if len(out) > max_modules:
+                    raise GrowthLimitError(
+                        f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
+                        f"over the limit max_modules={max_modules} (last rule applied: line {p.line}); "
+                        f"lower the derivation length or raise max_modules",
+                        step=step,
+                        module_count=len(out),
+                        limit=max_modules,
+                        source=ls.source,
+                        line=p.line,
+                        column=p.column,
+                    )
+                break
+            else:
+                append(m)
+    except GrowthLimitError:
+        raise
+    except (ZeroDivisionError, ValueError, OverflowError, TypeError) as exc:
+        reason = "division by zero" if isinstance(exc, ZeroDivisionError) else str(exc)
+        line, column = (g.line, g.column) if g is not None else (0, 0)
+        raise RuleError(
+            f"{reason} while applying the {what} at derivation step {step} to module "
+            f"{word[i][0]}{tuple(word[i][1]) if word[i][1] else ''} (word position {i})",
+            source=ls.source,
+            line=line,
+            column=column,
+        ) from exc
+    if len(out) > max_modules:
+        raise GrowthLimitError(
+            f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
+            f"over the limit max_modules={max_modules}",
+            step=step,
+            module_count=len(out),
+            limit=max_modules,
+            source=ls.source,
+        )
+    return out
+
+
+def _rewrite_recursive(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str) -> list:
+    """Apply context-free rules recursively (cpfg decomposition/homomorphism) until none applies."""
+    if not table.index:
+        return list(word)
+    index = table.index
+    current = list(word)
+    for _depth in range(MAX_RECURSION_DEPTH):
+        if not any(m[0] in index for m in current):
+            return current
+        current = _rewrite_step(ls, table, current, step=step, max_modules=max_modules, what=what)
+    # Find a rule still firing to name it.
+    for m in current:
+        if m[0] in index:
+            g = index[m[0]][0]
+            raise RuleError(
+                f"{what} rules still rewrite {m[0]!r} after {MAX_RECURSION_DEPTH} levels of recursion "
+                f"(a rule that keeps producing its own predecessor?)",
+                source=ls.source,
+                line=g.line,
+                column=g.column,
+            )
+    return current
+
+
+def _apply_cut(word) -> list:
+    """Remove each ``%`` and the rest of its branch (up to, not including, the closing ``]``)."""
+    out = []
+    append = out.append
+    n = len(word)
+    k = 0
+    while k < n:
+        m = word[k]
+        if m[0] != "%":
+            append(m)
+            k += 1
+            continue
+        depth = 0
+        k += 1
+        while k < n:
+            s = word[k][0]
+            if s == "[":
+                depth += 1
+            elif s == "]":
+                if depth == 0:
+                    break
+                depth -= 1
+            k += 1
+    return out
+
+
+def derive(
+    lsystem: LSystem,
+    *,
+    steps: int | None = None,
+    rng: np.random.Generator | int | None = None,
+    max_modules: int = DEFAULT_MAX_MODULES,
+) -> list[Module]:
+    """Rewrite the axiom ``steps`` times in parallel.
+
+    Each step applies the productions to every module at once (first matching rule in file order;
+    a module without a matching rule is copied), then applies the decomposition rules recursively,
+    then the cut symbol ``%`` (removes the rest of its branch). Decomposition and cut are applied to
+    the axiom too, before the first step.
+
+    Args:
+        lsystem: the rules.
+        steps: number of derivation steps; defaults to ``lsystem.derivation_length``.
+        rng: random source for stochastic rules and ``ran``/``nran``; defaults to ``lsystem.seed``.
+        max_modules: the word may not grow past this many modules.
+
+    Returns:
+        The derived word.
+
+    Raises:
+        GrowthLimitError: the word would grow past ``max_modules`` (raised while it is built).
+        RuleError: an expression failed (division by zero, math domain), naming the rule's line and
+            the step.
+    """
+    if steps is None:
+        steps = lsystem.derivation_length
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ValueError(f"steps must be an int >= 0, got {steps!r}")
+    if isinstance(max_modules, bool) or not isinstance(max_modules, (int, np.integer)) or max_modules < 1:
+        raise ValueError(f"max_modules must be an int >= 1, got {max_modules!r}")
+    lsystem.random_source.reset(_as_generator(rng, lsystem.seed))
+    prod = lsystem._production_table
+    decomp = lsystem._decomposition_table
+    word = list(lsystem.axiom)
+    if len(word) > max_modules:
+        raise GrowthLimitError(
+            f"the axiom holds {len(word)} modules, over the limit max_modules={max_modules}",
+            step=0,
+            module_count=len(word),
+            limit=max_modules,
+            source=lsystem.source,
+        )
+    if decomp.index:
+        word = _rewrite_recursive(lsystem, decomp, word, step=0, max_modules=max_modules, what="decomposition")
+    if lsystem._has_cut:
+        word = _apply_cut(word)
+    for step in range(1, int(steps) + 1):
+        if prod.index:
+            word = _rewrite_step(lsystem, prod, word, step=step, max_modules=max_modules, what="production")
+        if decomp.index:
+            word = _rewrite_recursive(lsystem, decomp, word, step=step, max_modules=max_modules, what="decomposition")
+        if lsystem._has_cut:
+            word = _apply_cut(word)
+    return word
+
+
+def apply_homomorphism(
+    lsystem: LSystem,
+    word: list[Module],
+    *,
+    rng: np.random.Generator | int | None = None,
+    max_modules: int = DEFAULT_MAX_MODULES,
+) -> list[Module]:
+    """Apply the homomorphism (interpretation) rules recursively to ``word``; the word is not changed.
+
+    Args:
+        lsystem: the rules.
+        word: a derived word.
+        rng: random source for stochastic homomorphism rules; defaults to ``lsystem.seed``.
+        max_modules: the result may not grow past this many modules.
+    """
+    if not lsystem._homomorphism_table.index:
+        return list(word)
+    lsystem.random_source.reset(_as_generator(rng, lsystem.seed))
+    return _rewrite_recursive(
+        lsystem, lsystem._homomorphism_table, word, step=0, max_modules=max_modules, what="homomorphism"
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Parsing
+
+
+@dataclass
+class _RawModule:
+    symbol: str
+    params: list[tuple[str, int]]  # (text, 1-based column of the text's first char)
+    column: int
+
+
+def _scan_modules(text: str, column0: int, place: dict, *, allow_unbalanced: bool = False) -> list[_RawModule]:
+    """Split word text into modules. ``column0`` is the 1-based column of ``text[0]``."""
+    modules: list[_RawModule] = []
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c.isspace():
+            i += 1
+            continue
+        if c in "(),":
+            raise RuleError(
+                f"unexpected {c!r}: parameters must follow a module symbol directly, as in F(1)",
+                line=place["line"],
+                column=column0 + i,
+                source=place["source"],
+            )
+        col = column0 + i
+        i += 1
+        params: list[tuple[str, int]] = []
+        if i < n and text[i] == "(":
+            depth = 0
+            start = i + 1
+            j = i
+            while j < n:
+                ch = text[j]
+                if ch == "(":
+                    depth += 1
+                elif ch == ")":
+                    depth -= 1
+                    if depth == 0:
+                        params.append((text[start:j], column0 + start))
+                        break
+                elif ch == "," and depth == 1:
+                    params.append((text[start:j], column0 + start))
+                    start = j + 1
+                j += 1
+            else:
+                raise RuleError(
+                    f"unclosed '(' after module {c!r}", line=place["line"], column=column0 + i, source=place["source"]
+                )
+            for ptext, pcol in params:
+                if not ptext.strip():
+                    raise RuleError(
+                        f"empty parameter in module {c!r}", line=place["line"], column=pcol, source=place["source"]
+                    )
+            i = j + 1
+        modules.append(_RawModule(c, params, col))
+    if not allow_unbalanced:
+        stack = []
+        for m in modules:
+            if m.symbol == "[":
+                stack.append(m)
+            elif m.symbol == "]":
+                if not stack:
+                    raise RuleError(
+                        "unbalanced brackets: ']' without a matching '['",
+                        line=place["line"],
+                        column=m.column,
+                        source=place["source"],
+                    )
+                stack.pop()
+        if stack:
+            raise RuleError(
+                "unbalanced brackets: '[' is never closed",
+                line=place["line"],
+                column=stack[-1].column,
+                source=place["source"],
+            )
+    return modules
+
+
+def _expression(text: str, column: int, place: dict, **kw) -> Expression:
+    try:
+        return compile_expression(text, **kw)
+    except ExpressionError as exc:
+        raise RuleError(exc.message, source=place["source"], line=place["line"], column=column + exc.offset) from None
+
+
+_DIRECTIVE_RE = re.compile(r"^\s*([A-Za-z][A-Za-z ]*?)\s*:(.*)$")
+_DIRECTIVES = {
+    "name",
+    "description",
+    "angle",
+    "step",
+    "width",
+    "width mode",
+    "pipe exponent",
+    "tip radius",
+    "tropism",
+    "elasticity",
+    "heading",
+    "left",
+    "derivation length",
+    "seed",
+    "ignore",
+    "axiom",
+    "productions",
+    "decomposition",
+    "homomorphism",
+}
+_SECTIONS = {"productions", "decomposition", "homomorphism"}
+_IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def _blank_comments(text: str, source: str) -> list[str]:
+    """Replace ``/* ... */`` comments by spaces (keeping lines and columns) and drop ``#`` comment lines."""
+    out = []
+    i, n = 0, len(text)
+    buf = []
+    line, col = 1, 1
+    while i < n:
+        if text.startswith("/*", i):
+            end = text.find("*/", i + 2)
+            if end < 0:
+                raise RuleError("comment '/*' is never closed with '*/'", source=source, line=line, column=col)
+            for ch in text[i : end + 2]:
+                if ch == "\n":
+                    buf.append("\n")
+                    line += 1
+                    col = 1
+                else:
+                    buf.append(" ")
+                    col += 1
+            i = end + 2
+            continue
+        ch = text[i]
+        buf.append(ch)
+        if ch == "\n":
+            line += 1
+            col = 1
+        else:
+            col += 1
+        i += 1
+    for raw in "".join(buf).split("\n"):
+        stripped = raw.strip()
+        if stripped.startswith("#") and not re.match(r"#define\b", stripped):
+            out.append("")
+        else:
+            out.append(raw.rstrip("\r"))
+    return out
+
+
+def _split_top(text: str, sep: str) -> int:
+    """Index of the first ``sep`` outside parentheses in ``text``, or -1."""
+    depth = 0
+    for k, ch in enumerate(text):
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        elif ch == sep and depth == 0:
+            return k
+    return -1
+
+
+def _formal(raw: _RawModule, place: dict) -> tuple[str, ...]:
+    names = []
+    for ptext, pcol in raw.params:
+        name = ptext.strip()
+        if not _IDENT_RE.match(name):
+            raise RuleError(
+                f"formal parameter of {raw.symbol!r} must be a name, got {name!r}",
+                source=place["source"],
+                line=place["line"],
+                column=pcol + (len(ptext) - len(ptext.lstrip())),
+            )
+        names.append(name)
+    return tuple(names)
+
+
+def _parse_production(
+    body: str, column0: int, place: dict, constants: dict, random_source: RandomSource, arrow: int, arrow_len: int
+) -> tuple[Production, list[tuple[str, int, int]]]:
+    """Parse ``lc < pred > rc : cond -> (p) successor``; return the rule and its successor modules' arities."""
+    src = place["source"]
+    lhs = body[:arrow]
+    rhs = body[arrow + arrow_len :]
+    rhs_col = column0 + arrow + arrow_len
+    # condition
+    colon = _split_top(lhs, ":")
+    cond_text, cond_col = None, 0
+    if colon >= 0:
+        cond_text = lhs[colon + 1 :]
+        cond_col = column0 + colon + 1
+        lhs = lhs[:colon]
+    lt = _split_top(lhs, "<")
+    left_text, left_col = "", column0
+    if lt >= 0:
+        left_text = lhs[:lt]
+        pred_text = lhs[lt + 1 :]
+        pred_col = column0 + lt + 1
+    else:
+        pred_text = lhs
+        pred_col = column0
+    gt = _split_top(pred_text, ">")
+    right_text, right_col = "", 0
+    if gt >= 0:
+        right_text = pred_text[gt + 1 :]
+        right_col = pred_col + gt + 1
+        pred_text = pred_text[:gt]
+    pred_mods = _scan_modules(pred_text, pred_col, place, allow_unbalanced=True)
+    if len(pred_mods) != 1:
+        col = pred_mods[1].column if len(pred_mods) > 1 else pred_col
+        raise RuleError(
+            f"the strict predecessor must be exactly one module, got {len(pred_mods)} in {pred_text.strip()!r}",
+            source=src,
+            line=place["line"],
+            column=col,
+        )
+    pred = pred_mods[0]
+    if pred.symbol in "[]":
+        raise RuleError("brackets cannot be rewritten", source=src, line=place["line"], column=pred.column)
+    left_mods = _scan_modules(left_text, left_col, place, allow_unbalanced=True) if lt >= 0 else []
+    if lt >= 0 and not left_mods:
+        raise RuleError("empty left context before '<'", source=src, line=place["line"], column=column0 + lt)
+    for m in left_mods:
+        if m.symbol in "[]":
+            raise RuleError(
+                "brackets are not allowed in a left context (it skips whole branches by itself)",
+                source=src,
+                line=place["line"],
+                column=m.column,
+            )
+    right_mods = _scan_modules(right_text, right_col, place, allow_unbalanced=True) if gt >= 0 else []
+    if gt >= 0 and not right_mods:
+        raise RuleError("empty right context after '>'", source=src, line=place["line"], column=pred_col + gt)
+    names: dict[str, int] = {}
+    left = []
+    right = []
+    for group, mods in ((left, left_mods), (None, [pred]), (right, right_mods)):
+        for m in mods:
+            if m.symbol in "[]" and m.params:
+                raise RuleError("brackets take no parameters", source=src, line=place["line"], column=m.column)
+            formal = _formal(m, place)
+            for nm, (_t, pcol) in zip(formal, m.params):
+                if nm in names:
+                    raise RuleError(
+                        f"formal parameter {nm!r} is bound twice in this rule",
+                        source=src,
+                        line=place["line"],
+                        column=pcol,
+                    )
+                if nm in constants:
+                    raise RuleError(
+                        f"formal parameter {nm!r} hides the constant of the same name",
+                        source=src,
+                        line=place["line"],
+                        column=pcol,
+                    )
+                names[nm] = len(names)
+            if group is not None:
+                group.append((m.symbol, formal))
+    pred_formal = _formal(pred, place)
+    condition = None
+    if cond_text is not None:
+        stripped = cond_text.strip()
+        if not stripped:
+            raise RuleError("empty condition after ':'", source=src, line=place["line"], column=cond_col)
+        if stripped != "*":
+            condition = _expression(cond_text, cond_col, place, names=names, constants=constants, random_source=random_source)
+    # probability prefix "(p)"
+    probability = None
+    stripped_rhs = rhs.lstrip()
+    lead = len(rhs) - len(stripped_rhs)
+    if stripped_rhs.startswith("("):
+        depth = 0
+        close = -1
+        for k, ch in enumerate(stripped_rhs):
+            if ch == "(":
+                depth += 1
+            elif ch == ")":
+                depth -= 1
+                if depth == 0:
+                    close = k
+                    break
+        if close < 0:
+            raise RuleError("unclosed '(' of the probability", source=src, line=place["line"], column=rhs_col + lead)
+        ptext = stripped_rhs[1:close]
+        pcol = rhs_col + lead + 1
+        pexpr = _expression(ptext, pcol, place, constants=constants)
+        if not pexpr.is_constant:
+            raise RuleError("a probability must be a constant expression", source=src, line=place["line"], column=pcol)
+        probability = float(pexpr.value)
+        if not (0.0 <= probability <= 1.0) or not math.isfinite(probability):
+            raise RuleError(
+                f"probability must lie in [0, 1], got {probability:g}", source=src, line=place["line"], column=pcol
+            )
+        rhs_col = rhs_col + lead + close + 1
+        rhs = stripped_rhs[close + 1 :]
+    succ_mods = _scan_modules(rhs, rhs_col, place)
+    successor = []
+    arities = []
+    for m in succ_mods:
+        exprs = tuple(
+            _expression(pt, pc, place, names=names, constants=constants, random_source=random_source)
+            for pt, pc in m.params
+        )
+        if m.symbol in "[]" and exprs:
+            raise RuleError("brackets take no parameters", source=src, line=place["line"], column=m.column)
+        constant = None
+        if all(e.is_constant for e in exprs):
+            constant = Module(m.symbol, tuple(float(e.value) for e in exprs))
+        successor.append(_SuccessorModule(m.symbol, exprs, m.column, constant))
+        arities.append((m.symbol, len(exprs), m.column))
+    key = re.sub(r"\s+", "", body[:arrow])
+    prod = Production(
+        predecessor=pred.symbol,
+        params=pred_formal,
+        left=tuple(left),
+        right=tuple(right),
+        condition=condition,
+        successor=tuple(successor),
+        probability=probability,
+        line=place["line"],
+        column=column0,
+        text=body.strip(),
+        key=key,
+    )
+    return prod, arities
+
+
+def parse_word(text: str, *, constants: dict[str, float] | None = None, source: str = "<word>") -> list[Module]:
+    """Parse a word such as ``"F(1)[+A(2*r,3)]B"``; parameters are constant expressions."""
+    place = {"source": source, "line": 1}
+    consts = constants or {}
+    word = []
+    for m in _scan_modules(text, 1, place):
+        word.append(Module(m.symbol, tuple(float(_expression(t, c, place, constants=consts).value) for t, c in m.params)))
+    return word
+
+
+def _vector(value: str, col: int, place: dict, constants: dict, key: str) -> tuple[float, float, float]:
+    parts = [p for p in re.split(r"[,\s]+", value.strip()) if p] if "," not in value else value.split(",")
+    if len(parts) != 3:
+        raise RuleError(
+            f"{key} needs three numbers (x y z), got {value.strip()!r}", source=place["source"], line=place["line"], column=col
+        )
+    out = []
+    offset = 0
+    for p in parts:
+        k = value.find(p, offset)
+        offset = k + len(p)
+        e = _expression(p, col + k, place, constants=constants)
+        out.append(float(e.value))
+    return tuple(out)
+
+
+def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
+    """Parse rule text (format: docs/rules.md) into an LSystem.
+
+    Args:
+        text: the rules.
+        source: name used in error messages (the file name).
+
+    Raises:
+        RuleError: any syntax or semantic problem, as ``source:line:column: message``.
+    """
+    if not isinstance(text, str):
+        raise TypeError(f"rule text must be a str, got {type(text).__name__}")
+    lines = _blank_comments(text, source)
+    constants: dict[str, float] = {}
+    random_source = RandomSource()
+    directives: dict[str, tuple[str, int, int]] = {}  # key -> (value, line, column of value)
+    rules: dict[str, list[tuple[str, int, int]]] = {s: [] for s in _SECTIONS}
+    section = "productions"
+    for lineno, raw in enumerate(lines, start=1):
+        stripped = raw.strip()
+        if not stripped:
+            continue
+        indent = len(raw) - len(raw.lstrip())
+        place = {"source": source, "line": lineno}
+        if stripped.startswith("#define"):
+            rest = stripped[len("#define") :]
+            m = re.match(r"\s+([A-Za-z_][A-Za-z0-9_]*)\s+(.*)$", rest)
+            if not m or not m.group(2).strip():
+                raise RuleError("expected '#define NAME expression'", source=source, line=lineno, column=indent + 1)
+            name = m.group(1)
+            if name in constants:
+                raise RuleError(f"constant {name!r} is defined twice", source=source, line=lineno, column=indent + 9)
+            expr_col = indent + 1 + len("#define") + m.start(2)
+            e = _expression(m.group(2), expr_col, place, constants=constants)
+            if not e.is_constant:
+                raise RuleError("a #define needs a constant expression", source=source, line=lineno, column=expr_col)
+            constants[name] = float(e.value)
+            continue
+        dm = _DIRECTIVE_RE.match(raw)
+        key = re.sub(r"\s+", " ", dm.group(1).lower()) if dm else None
+        if dm and key in _DIRECTIVES:
+            value = dm.group(2)
+            vcol = dm.start(2) + 1
+            if key in _SECTIONS:
+                if value.strip():
+                    raise RuleError(
+                        f"section header '{key}:' takes no value; put rules on the following lines",
+                        source=source,
+                        line=lineno,
+                        column=vcol + len(value) - len(value.lstrip()),
+                    )
+                section = key
+                continue
+            if key in directives:
+                raise RuleError(
+                    f"directive '{key}' given twice (first on line {directives[key][1]})",
+                    source=source,
+                    line=lineno,
+                    column=indent + 1,
+                )
+            directives[key] = (value, lineno, vcol)
+            continue
+        arrow = raw.find("-->")
+        arrow_len = 3
+        if arrow < 0:
+            arrow = raw.find("->")
+            arrow_len = 2
+        if arrow >= 0:
+            rules[section].append((raw, lineno, arrow, arrow_len))
+            continue
+        if dm:
+            raise RuleError(
+                f"unknown directive {dm.group(1).strip()!r}; known: {', '.join(sorted(_DIRECTIVES))}",
+                source=source,
+                line=lineno,
+                column=indent + 1,
+            )
+        raise RuleError(
+            "expected a rule 'predecessor -> successor', a 'key: value' directive or '#define NAME value'",
+            source=source,
+            line=lineno,
+            column=indent + 1,
+        )
+
+    def directive(key):
+        return directives.get(key)
+
+    def const_value(key, kind=float):
+        d = directive(key)
+        if d is None:
+            return None
+        value, lineno, vcol = d
+        place = {"source": source, "line": lineno}
+        if not value.strip():
+            raise RuleError(f"directive '{key}' needs a value", source=source, line=lineno, column=vcol)
+        e = _expression(value, vcol, place, constants=constants)
+        v = float(e.value)
+        if kind is int:
+            if v != int(v) or v < 0:
+                raise RuleError(
+                    f"'{key}' must be a whole number >= 0, got {value.strip()!r}", source=source, line=lineno, column=vcol
+                )
+            return int(v)
+        if not math.isfinite(v):
+            raise RuleError(f"'{key}' must be finite, got {value.strip()!r}", source=source, line=lineno, column=vcol)
+        return v
+
+    # Rules
+    compiled: dict[str, list[Production]] = {s: [] for s in _SECTIONS}
+    produced: list[tuple[str, int, int, int, str]] = []  # (symbol, arity, line, column, section)
+    for sec in ("productions", "decomposition", "homomorphism"):
+        for raw, lineno, arrow, arrow_len in rules[sec]:
+            place = {"source": source, "line": lineno}
+            indent = len(raw) - len(raw.lstrip())
+            prod, arities = _parse_production(
+                raw[indent:], indent + 1, place, constants, random_source, arrow - indent, arrow_len
+            )
+            compiled[sec].append(prod)
+            produced.extend((s, a, lineno, c, sec) for s, a, c in arities)
+    # Axiom
+    axiom: list[Module] = []
+    d = directive("axiom")
+    if d is None:
+        raise RuleError("missing 'axiom:' directive", source=source, line=0, column=0)
+    value, lineno, vcol = d
+    place = {"source": source, "line": lineno}
+    raw_axiom = _scan_modules(value, vcol, place)
+    if not raw_axiom:
+        raise RuleError("the axiom is empty", source=source, line=lineno, column=vcol)
+    for m in raw_axiom:
+        axiom.append(Module(m.symbol, tuple(float(_expression(t, c, place, constants=constants).value) for t, c in m.params)))
+        produced.append((m.symbol, len(m.params), lineno, m.column, "axiom"))
+    # Parameter counts: a module that a rule table rewrites must have an arity some rule of it expects.
+    arity_of = {
+        sec: {p.predecessor: {} for p in compiled[sec]} for sec in ("productions", "decomposition", "homomorphism")
+    }
+    for sec, table in arity_of.items():
+        for p in compiled[sec]:
+            table[p.predecessor].setdefault(len(p.params), p.line)
+    for symbol, arity, lineno, col, where in produced:
+        tables = ("homomorphism",) if where == "homomorphism" else ("productions", "decomposition", "homomorphism")
+        for sec in tables:
+            expected = arity_of[sec].get(symbol)
+            if expected is not None and arity not in expected:
+                want = " or ".join(str(a) for a in sorted(expected))
+                first_line = min(expected.values())
+                raise RuleError(
+                    f"wrong parameter count: module {symbol!r} has {arity} parameter(s) here, but the "
+                    f"{sec} rule for {symbol!r} (line {first_line}) expects {want}",
+                    source=source,
+                    line=lineno,
+                    column=col,
+                )
+    # Ignore
+    ignore: frozenset[str] = frozenset()
+    d = directive("ignore")
+    if d is not None:
+        value, lineno, vcol = d
+        symbols = [(ch, vcol + k) for k, ch in enumerate(value) if not ch.isspace()]
+        for ch, col in symbols:
+            if ch in "[]()":
+                raise RuleError(f"cannot ignore {ch!r}", source=source, line=lineno, column=col)
+        ignore = frozenset(ch for ch, _ in symbols)
+    # Turtle
+    turtle_kw = {}
+    for key, attr in (("step", "step"), ("width", "width"), ("pipe exponent", "pipe_exponent"),
+                      ("tip radius", "tip_radius"), ("elasticity", "elasticity")):
+        v = const_value(key)
+        if v is not None:
+            turtle_kw[attr] = v
+    angle = const_value("angle")
+    if angle is not None:
+        turtle_kw["angle"] = math.radians(angle)
+    d = directive("width mode")
+    if d is not None:
+        value, lineno, vcol = d
+        mode = value.strip().lower()
+        valid = [m.value for m in WidthMode]
+        if mode not in valid:
+            raise RuleError(
+                f"width mode must be one of {', '.join(valid)}, got {value.strip()!r}",
+                source=source,
+                line=lineno,
+                column=vcol + len(value) - len(value.lstrip()),
+            )
+        turtle_kw["width_mode"] = WidthMode(mode)
+    for key in ("tropism", "heading", "left"):
+        d = directive(key)
+        if d is not None:
+            value, lineno, vcol = d
+            turtle_kw[key] = _vector(value, vcol, {"source": source, "line": lineno}, constants, key)
+    try:
+        turtle = TurtleSettings(**turtle_kw)
+    except ValueError as exc:
+        # Name the directive that carries the bad value.
+        lineno, vcol = 0, 0
+        for key in ("step", "width", "pipe exponent", "tip radius", "elasticity", "angle", "heading", "left"):
+            attr = key.replace(" ", "_")
+            if attr in str(exc) and directive(key) is not None:
+                _v, lineno, vcol = directive(key)
+                break
+        raise RuleError(f"bad turtle setting: {exc}", source=source, line=lineno, column=vcol) from None
+    derivation_length = const_value("derivation length", int)
+    seed = const_value("seed", int)
+    name = directive("name")[0].strip() if directive("name") else ""
+    description = directive("description")[0].strip() if directive("description") else ""
+    return LSystem(
+        axiom=axiom,
+        productions=tuple(compiled["productions"]),
+        decomposition=tuple(compiled["decomposition"]),
+        homomorphism=tuple(compiled["homomorphism"]),
+        ignore=ignore,
+        constants=dict(constants),
+        derivation_length=derivation_length or 0,
+        seed=seed,
+        turtle=turtle,
+        name=name,
+        description=description,
+        source=source,
+        random_source=random_source,
+    )
+
+
+def load_rules(path: str | Path) -> LSystem:
+    """Read and parse a rule file.
+
+    Raises:
+        FileNotFoundError: naming the file when it does not exist.
+        RuleError: as ``parse_rules``, with the file name as source.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"rule file not found: {str(p)!r}")
+    return parse_rules(p.read_text(encoding="utf-8"), source=str(p))
