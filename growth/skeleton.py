@@ -33,6 +33,7 @@ class TurtleSettings:
         elasticity: susceptibility e to bending by tropism, per metre of branch [rad/m].
         heading: initial heading H of the turtle (world frame); Z is up.
         left: initial left vector L (world frame), orthogonal to `heading`.
+        leaf_size: length of a `~` leaf blade without a parameter [m].
     """
 
     angle: float = math.radians(25.0)
@@ -45,6 +46,7 @@ class TurtleSettings:
     elasticity: float = 0.0
     heading: tuple[float, float, float] = (0.0, 0.0, 1.0)
     left: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+    leaf_size: float = 0.1
 
     def __post_init__(self) -> None:
         if not (self.step > 0 and math.isfinite(self.step)):
@@ -61,6 +63,8 @@ class TurtleSettings:
             raise ValueError(f"TurtleSettings.pipe_exponent must be > 0, got {self.pipe_exponent!r}")
         if not self.tip_radius > 0:
             raise ValueError(f"TurtleSettings.tip_radius must be > 0 metres, got {self.tip_radius!r}")
+        if not (self.leaf_size > 0 and math.isfinite(self.leaf_size)):
+            raise ValueError(f"TurtleSettings.leaf_size must be a positive length in metres, got {self.leaf_size!r}")
         if not self.elasticity >= 0:
             raise ValueError(f"TurtleSettings.elasticity must be >= 0 rad/m, got {self.elasticity!r}")
 

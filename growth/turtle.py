@@ -1,0 +1,400 @@
+"""The 3D turtle: interprets an L-system word into a TreeSkeleton (fine polylines with radii).
+
+Frame and sign conventions (pinned by ``tests/growth/test_turtle.py``)
+----------------------------------------------------------------------
+The turtle carries an orthonormal right-handed frame H (heading), L (left), U (up) with
+``U = H x L`` (ABOP ch. 1.5). World Z is up. The default start is ``H = (0, 0, 1)`` (straight up)
+and ``L = (-1, 0, 0)``, hence ``U = (0, -1, 0)``.
+
+Every turn is a *right-handed* rotation by the given angle about one of the turtle's own axes:
+
+=========  ====================================  =====================================
+symbol     rotation                              effect (default frame, angle 90)
+=========  ====================================  =====================================
+``+(a)``   +a about U  (H turns toward L)        ``+(90)F`` ends at (-1, 0, 0)
+``-(a)``   -a about U  (H turns away from L)     ``-(90)F`` ends at (+1, 0, 0)
+``&(a)``   +a about L  (pitch down: H -> -U)     ``&(90)F`` ends at (0, +1, 0)
+``^(a)``   -a about L  (pitch up:   H -> +U)     ``^(90)F`` ends at (0, -1, 0)
+``\\(a)``  +a about H  (roll left:  L -> U)      ``\\(90)`` sends L to (0, -1, 0)
+``/(a)``   -a about H  (roll right: L -> -U)     ``/(90)`` sends L to (0, +1, 0)
+``|``      180 degrees about U (turn around)
+``$``      roll about H so that L is horizontal: ``L = V x H / |V x H|``, V = +Z (ABOP p. 57)
+=========  ====================================  =====================================
+
+Angles written in the word are in **degrees** (the rule-text edge); a turn without a parameter uses
+``settings.angle`` (radians).
+
+Other symbols
+-------------
+- ``F(l)``: move forward by ``l`` metres (default ``settings.step``) drawing a segment: one new
+  skeleton point. Consecutive ``F`` on one axis make a chain. ``F(0)`` adds nothing.
+- ``f(l)``: move forward without drawing. A skeleton is one connected plant, so outside a polygon
+  ``f`` still adds a point (the wood must connect); it *breaks nothing* and is therefore equivalent
+  to ``F`` there. Inside ``{ }`` it only moves the turtle (leaf outlines).
+- ``G(l)``: inside a polygon, move without recording a vertex; outside a polygon it is ignored.
+- ``[`` / ``]``: push / pop the turtle state (position, frame, width, current point). The first
+  ``F`` after a ``[`` starts a new *branch* (axis) with its own id and order ``parent order + 1``;
+  ``[[F]F]`` makes two laterals from the same point.
+- ``!(w)``: set the turtle width ``w`` (a diameter, metres, as in ABOP); the skeleton stores
+  ``radius = w / 2``. ``!`` without a parameter leaves the width unchanged.
+- ``{`` ... ``}``: a polygon (leaf blade). ``.`` records a vertex; if a polygon has fewer than three
+  ``.`` vertices its outline is the start position plus every ``F``/``f`` move inside it. ``}``
+  emits a leaf record (area by Newell's vector area, normal, centroid) hanging from the skeleton
+  point the turtle stood on at ``{``. Nothing inside a polygon adds skeleton points.
+- ``~(s)``: a leaf blade of length ``s`` metres (default ``settings.leaf_size``): an ellipse of
+  length ``s`` and width ``s / 2`` (area ``pi s^2 / 8``) centred ``s / 2`` ahead along H, its
+  normal U, hanging from the current point. The turtle does not move.
+- ``%`` is ignored here (the cut is done at derivation); every other symbol is an L-system variable
+  and ignored.
+
+Tropism
+-------
+With ``settings.elasticity`` e [rad/m] > 0, every drawn step of length l bends the frame toward
+the tropism vector T about the axis H x T by ``e * l * |H x T|`` (ABOP's ``e |H x T|`` per unit
+length), never past T. The bend is split in two halves, one before and one after the segment is
+drawn (a midpoint rule), so that cutting an ``F(l)`` into n pieces gives nearly the same branch
+(the error falls as 1/n^2, pinned by a test).
+
+Widths
+------
+``width_mode="explicit"``: each point's radius is half the turtle width when its segment was
+drawn; radii may only taper, so each point is clamped to at most its parent point's radius (a
+child is never thicker than its parent at the attachment point). ``width_mode="pipe"``: tips get
+``settings.tip_radius`` and every other point ``r = (sum of r_child^a)^(1/a)``, a =
+``settings.pipe_exponent`` (Leonardo's rule for a = 2). The root point takes the same rule.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from growth.skeleton import TreeSkeleton, TurtleSettings, WidthMode
+
+__all__ = ["interpret", "LEAF_ELLIPSE_AREA_FACTOR"]
+
+#: area of a ``~(s)`` blade is this times ``s^2`` (an ellipse s long and s/2 wide: pi/4 * s * s/2).
+LEAF_ELLIPSE_AREA_FACTOR = math.pi / 8.0
+
+_TURN = {"+": 0, "-": 1, "&": 2, "^": 3, "\\": 4, "/": 5}
+
+
+def _unit(v, name: str) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)
+    n = math.sqrt(x * x + y * y + z * z)
+    if not (n > 0 and math.isfinite(n)):
+        raise ValueError(f"TurtleSettings.{name} must be a finite non-zero 3-vector, got {tuple(v)!r}")
+    return x / n, y / n, z / n
+
+
+def _start_frame(settings: TurtleSettings):
+    hx, hy, hz = _unit(settings.heading, "heading")
+    lx, ly, lz = _unit(settings.left, "left")
+    d = hx * lx + hy * ly + hz * lz
+    lx, ly, lz = lx - d * hx, ly - d * hy, lz - d * hz
+    n = math.sqrt(lx * lx + ly * ly + lz * lz)
+    if n < 1e-9:
+        raise ValueError(
+            f"TurtleSettings.left {tuple(settings.left)!r} is parallel to heading {tuple(settings.heading)!r}"
+        )
+    lx, ly, lz = lx / n, ly / n, lz / n
+    return hx, hy, hz, lx, ly, lz
+
+
+def _polygon_leaf(vertices: list[tuple[float, float, float]]):
+    """Newell vector area of a closed outline: (area, normal, centroid) or None if degenerate."""
+    clean = [vertices[0]]
+    for v in vertices[1:]:
+        if v != clean[-1]:
+            clean.append(v)
+    if len(clean) > 1 and clean[-1] == clean[0]:
+        clean.pop()
+    if len(clean) < 3:
+        return None
+    a = np.asarray(clean)
+    b = np.roll(a, -1, axis=0)
+    vec = 0.5 * np.cross(a, b).sum(axis=0)
+    area = float(np.linalg.norm(vec))
+    if not area > 0:
+        return None
+    return area, vec / area, a.mean(axis=0)
+
+
+def interpret(word: Iterable, settings: TurtleSettings | None = None) -> TreeSkeleton:
+    """Interpret a word with the 3D turtle into a TreeSkeleton.
+
+    Args:
+        word: sequence of ``growth.word.Module`` (or any ``(symbol, params)`` pairs). Lengths and
+            widths in metres, angles in degrees.
+        settings: turtle settings (default ``TurtleSettings()``).
+
+    Returns:
+        The skeleton: point 0 is the root at the origin, one point per drawn step, parents first,
+        with radii, branch ids and orders, and one leaf record per polygon or ``~`` module.
+
+    Raises:
+        TypeError: ``settings`` is not a TurtleSettings, or a module is not a (symbol, params) pair.
+        ValueError: a bracket ``]`` without its ``[``, a negative width, or non-finite geometry.
+    """
+    if settings is None:
+        settings = TurtleSettings()
+    if not isinstance(settings, TurtleSettings):
+        raise TypeError(f"settings must be a TurtleSettings, got {type(settings).__name__}")
+    hx, hy, hz, lx, ly, lz = _start_frame(settings)
+    ux, uy, uz = hy * lz - hz * ly, hz * lx - hx * lz, hx * ly - hy * lx
+    x = y = z = 0.0
+    step = float(settings.step)
+    default_angle = float(settings.angle)
+    ca0, sa0 = math.cos(default_angle), math.sin(default_angle)
+    deg = math.pi / 180.0
+    width = float(settings.width)
+    leaf_size = float(settings.leaf_size)
+    e = float(settings.elasticity)
+    tx, ty, tz = (float(c) for c in settings.tropism)
+    t_norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+    bend = e > 0 and t_norm > 0
+    if bend:
+        tx, ty, tz = tx / t_norm, ty / t_norm, tz / t_norm
+        e_eff = e * t_norm  # ABOP: |H x T| with T unnormalised scales the bend
+
+    # point arrays as plain lists (fast appends), root first
+    px = [0.0]
+    py = [0.0]
+    pz = [0.0]
+    parent = [-1]
+    pwidth = [width]
+    pbranch = [0]
+    porder = [0]
+    cur = 0
+    branch = 0
+    order = 0
+    next_branch = 1
+    pending = False
+    stack = []
+    # leaves
+    leaf_point: list[int] = []
+    leaf_pos: list = []
+    leaf_nrm: list = []
+    leaf_area: list[float] = []
+    # polygons: stack of [attach_point, dot_vertices, move_vertices]
+    polys: list = []
+
+    turn = _TURN
+    sqrt = math.sqrt
+    cos = math.cos
+    sin = math.sin
+    atan2 = math.atan2
+
+    for index, module in enumerate(word):
+        try:
+            sym, p = module
+        except (TypeError, ValueError):
+            raise TypeError(f"word[{index}] is not a (symbol, params) module: {module!r}") from None
+        if sym == "F" or sym == "f":
+            ln = float(p[0]) if p else step
+            if polys:
+                x += hx * ln
+                y += hy * ln
+                z += hz * ln
+                polys[-1][2].append((x, y, z))
+                continue
+            if ln == 0.0:
+                continue
+            if bend:
+                # first half of the bend (midpoint rule)
+                for _half in (0, 1):
+                    cx = hy * tz - hz * ty
+                    cy = hz * tx - hx * tz
+                    cz = hx * ty - hy * tx
+                    sn = sqrt(cx * cx + cy * cy + cz * cz)
+                    if sn > 1e-12:
+                        alpha = 0.5 * e_eff * abs(ln) * sn
+                        limit = atan2(sn, hx * tx + hy * ty + hz * tz)
+                        if alpha > limit:
+                            alpha = limit
+                        ax, ay, az = cx / sn, cy / sn, cz / sn
+                        c = cos(alpha)
+                        s = sin(alpha)
+                        k = 1.0 - c
+                        # Rodrigues on H, L, U
+                        d = ax * hx + ay * hy + az * hz
+                        hx, hy, hz = (
+                            hx * c + (ay * hz - az * hy) * s + ax * d * k,
+                            hy * c + (az * hx - ax * hz) * s + ay * d * k,
+                            hz * c + (ax * hy - ay * hx) * s + az * d * k,
+                        )
+                        d = ax * lx + ay * ly + az * lz
+                        lx, ly, lz = (
+                            lx * c + (ay * lz - az * ly) * s + ax * d * k,
+                            ly * c + (az * lx - ax * lz) * s + ay * d * k,
+                            lz * c + (ax * ly - ay * lx) * s + az * d * k,
+                        )
+                        # re-orthonormalise (rounding drift over long words)
+                        n = sqrt(hx * hx + hy * hy + hz * hz)
+                        hx, hy, hz = hx / n, hy / n, hz / n
+                        d = lx * hx + ly * hy + lz * hz
+                        lx, ly, lz = lx - d * hx, ly - d * hy, lz - d * hz
+                        n = sqrt(lx * lx + ly * ly + lz * lz)
+                        lx, ly, lz = lx / n, ly / n, lz / n
+                        ux, uy, uz = hy * lz - hz * ly, hz * lx - hx * lz, hx * ly - hy * lx
+                    if _half == 0:
+                        x += hx * ln
+                        y += hy * ln
+                        z += hz * ln
+            else:
+                x += hx * ln
+                y += hy * ln
+                z += hz * ln
+            if pending:
+                branch = next_branch
+                next_branch += 1
+                order += 1
+                pending = False
+            px.append(x)
+            py.append(y)
+            pz.append(z)
+            parent.append(cur)
+            pwidth.append(width)
+            pbranch.append(branch)
+            porder.append(order)
+            cur = len(px) - 1
+            continue
+        code = turn.get(sym)
+        if code is not None:
+            if p:
+                a = float(p[0]) * deg
+                c = cos(a)
+                s = sin(a)
+            else:
+                c = ca0
+                s = sa0
+            if code == 0:  # + : +a about U, H toward L
+                hx, hy, hz, lx, ly, lz = (
+                    hx * c + lx * s, hy * c + ly * s, hz * c + lz * s,
+                    lx * c - hx * s, ly * c - hy * s, lz * c - hz * s,
+                )
+            elif code == 1:  # - : -a about U
+                hx, hy, hz, lx, ly, lz = (
+                    hx * c - lx * s, hy * c - ly * s, hz * c - lz * s,
+                    lx * c + hx * s, ly * c + hy * s, lz * c + hz * s,
+                )
+            elif code == 2:  # & : +a about L, H toward -U
+                hx, hy, hz, ux, uy, uz = (
+                    hx * c - ux * s, hy * c - uy * s, hz * c - uz * s,
+                    ux * c + hx * s, uy * c + hy * s, uz * c + hz * s,
+                )
+            elif code == 3:  # ^ : -a about L
+                hx, hy, hz, ux, uy, uz = (
+                    hx * c + ux * s, hy * c + uy * s, hz * c + uz * s,
+                    ux * c - hx * s, uy * c - hy * s, uz * c - hz * s,
+                )
+            elif code == 4:  # \ : +a about H, L toward U
+                lx, ly, lz, ux, uy, uz = (
+                    lx * c + ux * s, ly * c + uy * s, lz * c + uz * s,
+                    ux * c - lx * s, uy * c - ly * s, uz * c - lz * s,
+                )
+            else:  # / : -a about H
+                lx, ly, lz, ux, uy, uz = (
+                    lx * c - ux * s, ly * c - uy * s, lz * c - uz * s,
+                    ux * c + lx * s, uy * c + ly * s, uz * c + lz * s,
+                )
+            continue
+        if sym == "[":
+            stack.append((x, y, z, hx, hy, hz, lx, ly, lz, ux, uy, uz, width, cur, branch, order, pending))
+            pending = True
+        elif sym == "]":
+            if not stack:
+                raise ValueError(f"word[{index}]: ']' without a matching '['")
+            x, y, z, hx, hy, hz, lx, ly, lz, ux, uy, uz, width, cur, branch, order, pending = stack.pop()
+        elif sym == "!":
+            if p:
+                width = float(p[0])
+                if not (width >= 0 and math.isfinite(width)):
+                    raise ValueError(f"word[{index}]: width !({p[0]!r}) must be a finite diameter >= 0 m")
+        elif sym == "|":
+            hx, hy, hz, lx, ly, lz = -hx, -hy, -hz, -lx, -ly, -lz
+        elif sym == "$":
+            # L = V x H / |V x H| with V = +Z
+            cx, cy = -hy, hx
+            n = sqrt(cx * cx + cy * cy)
+            if n > 1e-12:
+                lx, ly, lz = cx / n, cy / n, 0.0
+                ux, uy, uz = hy * lz - hz * ly, hz * lx - hx * lz, hx * ly - hy * lx
+        elif sym == "{":
+            polys.append([cur, [], [(x, y, z)]])
+        elif sym == "}":
+            if not polys:
+                raise ValueError(f"word[{index}]: '}}' without a matching '{{'")
+            attach, dots, moves = polys.pop()
+            leaf = _polygon_leaf(dots if len(dots) >= 3 else moves)
+            if leaf is not None:
+                leaf_point.append(attach)
+                leaf_area.append(leaf[0])
+                leaf_nrm.append(leaf[1])
+                leaf_pos.append(leaf[2])
+        elif sym == ".":
+            if polys:
+                polys[-1][1].append((x, y, z))
+        elif sym == "G":
+            if polys:
+                ln = float(p[0]) if p else step
+                x += hx * ln
+                y += hy * ln
+                z += hz * ln
+        elif sym == "~":
+            s_len = float(p[0]) if p else leaf_size
+            if not (s_len > 0 and math.isfinite(s_len)):
+                raise ValueError(f"word[{index}]: leaf ~({p[0]!r}) must have a finite length > 0 m")
+            half = 0.5 * s_len
+            leaf_point.append(cur)
+            leaf_area.append(LEAF_ELLIPSE_AREA_FACTOR * s_len * s_len)
+            leaf_nrm.append((ux, uy, uz))
+            leaf_pos.append((x + hx * half, y + hy * half, z + hz * half))
+        # anything else: an L-system variable, or '%': nothing to draw
+
+    if stack:
+        raise ValueError(f"word: {len(stack)} '[' never closed by ']'")
+
+    n = len(px)
+    position = np.column_stack((px, py, pz)) if n else np.zeros((0, 3))
+    parent_arr = np.asarray(parent, dtype=np.int64)
+    radius = _radii(parent_arr, 0.5 * np.asarray(pwidth, dtype=float), settings)
+    return TreeSkeleton(
+        point_position=position,
+        point_parent=parent_arr,
+        point_radius=radius,
+        point_branch=np.asarray(pbranch, dtype=np.int64),
+        point_order=np.asarray(porder, dtype=np.int64),
+        leaf_point=np.asarray(leaf_point, dtype=np.int64),
+        leaf_position=np.asarray(leaf_pos, dtype=float).reshape(-1, 3),
+        leaf_normal=np.asarray(leaf_nrm, dtype=float).reshape(-1, 3),
+        leaf_area=np.asarray(leaf_area, dtype=float),
+    )
+
+
+def _radii(parent: np.ndarray, drawn_radius: np.ndarray, settings: TurtleSettings) -> np.ndarray:
+    """Point radii [m] from the drawn widths (explicit) or the pipe model, shape (point_count,)."""
+    n = parent.shape[0]
+    par = parent.tolist()
+    if settings.width_mode == WidthMode.PIPE:
+        a = float(settings.pipe_exponent)
+        acc = [0.0] * n  # sum of r_child^a
+        tip = float(settings.tip_radius) ** a
+        for i in range(n - 1, 0, -1):
+            v = acc[i] if acc[i] > 0.0 else tip
+            acc[i] = v
+            acc[par[i]] += v
+        if acc[0] == 0.0:
+            acc[0] = tip
+        return np.asarray(acc) ** (1.0 / a)
+    r = drawn_radius.tolist()
+    if n > 1:
+        # the root takes the widest segment that leaves it
+        r[0] = max(r[i] for i in range(1, n) if par[i] == 0) if 0 in par[1:] else r[0]
+    for i in range(1, n):
+        rp = r[par[i]]
+        if r[i] > rp:
+            r[i] = rp
+    return np.asarray(r, dtype=float)
