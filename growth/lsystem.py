@@ -30,7 +30,7 @@ import numpy as np
 
 from growth.lsystem_expr import Expression, ExpressionError, RandomSource, compile_expression
 from growth.skeleton import TurtleSettings, WidthMode
-from growth.word import Module
+from growth.word import Module, format_word
 
 __all__ = [
     "GrowthLimitError",
@@ -398,8 +398,12 @@ def _emit(p: Production, env: tuple, out: list) -> None:
             append(_NEW_MODULE(Module, (item.symbol, tuple([f.evaluate(env) for f in fns]))))
 
 
-def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str) -> list:
-    """One parallel rewriting step of ``word`` with ``table``."""
+def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str):
+    """One parallel rewriting step of ``word`` with ``table``.
+
+    Returns:
+        (new word, the last rule group applied or None when no rule applied).
+    """
     index = table.index
     get = index.get
     ignore = ls.ignore
@@ -408,6 +412,7 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
     out: list = []
     append = out.append
     g = None
+    applied = None
     i = 0
     try:
         for i, m in enumerate(word):
@@ -430,6 +435,7 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
                 alts = g.alternatives
                 p = alts[0] if len(alts) == 1 else alts[bisect.bisect_right(g.cumulative, rs.random())]
                 _emit(p, env, out)
+                applied = g
                 if len(out) > max_modules:
                     raise GrowthLimitError(
                         f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
@@ -451,8 +457,8 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
         reason = "division by zero" if isinstance(exc, ZeroDivisionError) else str(exc)
         line, column = (g.line, g.column) if g is not None else (0, 0)
         raise RuleError(
-            f"{reason} while applying the {what} at derivation step {step} to module "
-            f"{word[i][0]}{tuple(word[i][1]) if word[i][1] else ''} (word position {i})",
+            f"{reason} in the {what} rule at derivation step {step}, applied to module "
+            f"{format_word([word[i]])} (word position {i})",
             source=ls.source,
             line=line,
             column=column,
@@ -466,7 +472,7 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
             limit=max_modules,
             source=ls.source,
         )
-    return out
+    return out, applied
 
 
 def _rewrite_recursive(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str) -> list:
@@ -475,22 +481,19 @@ def _rewrite_recursive(ls: LSystem, table: _Table, word, *, step: int, max_modul
         return list(word)
     index = table.index
     current = list(word)
-    for _depth in range(MAX_RECURSION_DEPTH):
+    for _depth in range(MAX_RECURSION_DEPTH + 1):
         if not any(m[0] in index for m in current):
             return current
-        current = _rewrite_step(ls, table, current, step=step, max_modules=max_modules, what=what)
-    # Find a rule still firing to name it.
-    for m in current:
-        if m[0] in index:
-            g = index[m[0]][0]
-            raise RuleError(
-                f"{what} rules still rewrite {m[0]!r} after {MAX_RECURSION_DEPTH} levels of recursion "
-                f"(a rule that keeps producing its own predecessor?)",
-                source=ls.source,
-                line=g.line,
-                column=g.column,
-            )
-    return current
+        current, applied = _rewrite_step(ls, table, current, step=step, max_modules=max_modules, what=what)
+        if applied is None:
+            return current
+    raise RuleError(
+        f"{what} rule for {applied.symbol!r} still applies after {MAX_RECURSION_DEPTH} levels of recursion "
+        f"(does it keep producing its own predecessor?)",
+        source=ls.source,
+        line=applied.line,
+        column=applied.column,
+    )
 
 
 def _apply_cut(word) -> list:
@@ -571,7 +574,7 @@ def derive(
         word = _apply_cut(word)
     for step in range(1, int(steps) + 1):
         if prod.index:
-            word = _rewrite_step(lsystem, prod, word, step=step, max_modules=max_modules, what="production")
+            word, _applied = _rewrite_step(lsystem, prod, word, step=step, max_modules=max_modules, what="production")
         if decomp.index:
             word = _rewrite_recursive(lsystem, decomp, word, step=step, max_modules=max_modules, what="decomposition")
         if lsystem._has_cut:
@@ -714,6 +717,7 @@ _DIRECTIVES = {
     "homomorphism",
 }
 _SECTIONS = {"productions", "decomposition", "homomorphism"}
+_SECTION_RULE = {"productions": "production", "decomposition": "decomposition rule", "homomorphism": "homomorphism rule"}
 _IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -1108,7 +1112,7 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
                 first_line = min(expected.values())
                 raise RuleError(
                     f"wrong parameter count: module {symbol!r} has {arity} parameter(s) here, but the "
-                    f"{sec} rule for {symbol!r} (line {first_line}) expects {want}",
+                    f"{_SECTION_RULE[sec]} for {symbol!r} (line {first_line}) expects {want}",
                     source=source,
                     line=lineno,
                     column=col,

@@ -256,6 +256,8 @@ class _Parser:
             except (ValueError, OverflowError) as exc:
                 raise ExpressionError(f"{op_text}: {exc}", offset) from None
         a, b = left.fn, right.fn
+        if right.const and op_text == "/" and right.value == 0:
+            raise ExpressionError("division by zero", offset)
         if right.const:
             bv = right.value
             return _Node(lambda env: op(a(env), bv))
