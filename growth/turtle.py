@@ -49,11 +49,14 @@ Other symbols
 
 Tropism
 -------
-With ``settings.elasticity`` e [rad/m] > 0, every drawn step of length l bends the frame toward
-the tropism vector T about the axis H x T by ``e * l * |H x T|`` (ABOP's ``e |H x T|`` per unit
-length), never past T. The bend is split in two halves, one before and one after the segment is
-drawn (a midpoint rule), so that cutting an ``F(l)`` into n pieces gives nearly the same branch
-(the error falls as 1/n^2, pinned by a test).
+With ``settings.elasticity`` e [rad/m] > 0, a drawn step bends the frame toward the tropism vector
+T about the axis H x T at the rate ``e * |H x T|`` per metre (ABOP's ``alpha = e |H x T|`` read per
+unit length; T unnormalised scales e by |T|). Along one step the angle theta between H and T obeys
+``dtheta/ds = -e |T| sin(theta)``, which the turtle integrates exactly (``tan(theta/2)`` decays as
+``exp(-e |T| s)``), so the heading after an ``F(l)`` does not depend on how it is cut into pieces
+and never passes T. The segment itself is drawn along the heading at its middle (half the bend
+before, half after), so positions converge as 1/n^2 when an ``F`` is cut into n pieces (pinned by a
+test). ABOP's discrete rule (bend by ``e |H x T|`` after each F) is the first-order version of this.
 
 Widths
 ------
@@ -186,6 +189,9 @@ def interpret(word: Iterable, settings: TurtleSettings | None = None) -> TreeSke
     cos = math.cos
     sin = math.sin
     atan2 = math.atan2
+    atan = math.atan
+    tan = math.tan
+    exp = math.exp
 
     for index, module in enumerate(word):
         try:
@@ -210,10 +216,10 @@ def interpret(word: Iterable, settings: TurtleSettings | None = None) -> TreeSke
                     cz = hx * ty - hy * tx
                     sn = sqrt(cx * cx + cy * cy + cz * cz)
                     if sn > 1e-12:
-                        alpha = 0.5 * e_eff * abs(ln) * sn
-                        limit = atan2(sn, hx * tx + hy * ty + hz * tz)
-                        if alpha > limit:
-                            alpha = limit
+                        # exact bend over half the step: the angle theta between H and T obeys
+                        # dtheta/ds = -e sin(theta), so tan(theta/2) decays as exp(-e s)
+                        theta = atan2(sn, hx * tx + hy * ty + hz * tz)
+                        alpha = theta - 2.0 * atan(tan(0.5 * theta) * exp(-0.5 * e_eff * abs(ln)))
                         ax, ay, az = cx / sn, cy / sn, cz / sn
                         c = cos(alpha)
                         s = sin(alpha)
