@@ -185,16 +185,18 @@ class _Table:
             if len(alts) == 1 and alts[0].probability is None:
                 g.cumulative = [1.0]
                 continue
-            for p in alts:
-                if p.probability is None:
-                    other = alts[0] if alts[0] is not p else alts[1]
-                    raise RuleError(
-                        f"production has the same predecessor, context and condition as line {other.line} "
-                        f"but no probability; give every alternative a probability '(p)' after '->'",
-                        source=source,
-                        line=p.line,
-                        column=p.column,
-                    )
+            missing = [p for p in alts if p.probability is None]
+            if missing:
+                # All deterministic: the later copy could never apply. Mixed: name the one lacking (p).
+                p = alts[1] if len(missing) == len(alts) else missing[0]
+                other = alts[0] if alts[0] is not p else alts[1]
+                raise RuleError(
+                    f"rule has the same predecessor, context and condition as line {other.line} "
+                    f"but no probability; give every alternative a probability '(p)' after '->'",
+                    source=source,
+                    line=p.line,
+                    column=p.column,
+                )
             total = math.fsum(p.probability for p in alts)
             if abs(total - 1.0) > 1e-6:
                 lines = ", ".join(str(p.line) for p in alts)
@@ -896,7 +898,7 @@ def _parse_production(
             raise RuleError("unclosed '(' of the probability", source=src, line=place["line"], column=rhs_col + lead)
         ptext = stripped_rhs[1:close]
         pcol = rhs_col + lead + 1
-        pexpr = _expression(ptext, pcol, place, constants=constants)
+        pexpr = _expression(ptext, pcol, place, names=names, constants=constants)
         if not pexpr.is_constant:
             raise RuleError("a probability must be a constant expression", source=src, line=place["line"], column=pcol)
         probability = float(pexpr.value)
@@ -1103,7 +1105,7 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
     for sec, table in arity_of.items():
         for p in compiled[sec]:
             table[p.predecessor].setdefault(len(p.params), p.line)
-    for symbol, arity, lineno, col, where in produced:
+    for symbol, arity, lineno, col, where in sorted(produced, key=lambda r: (r[2], r[3])):
         tables = ("homomorphism",) if where == "homomorphism" else ("productions", "decomposition", "homomorphism")
         for sec in tables:
             expected = arity_of[sec].get(symbol)
