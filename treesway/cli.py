@@ -93,7 +93,19 @@ def _material_flag(name: str) -> str:
 
 
 def _placement_flag(name: str) -> str:
-    return "--node-" + name.replace("_", "-") if not name.startswith("node_") else "--" + name.replace("_", "-")
+    return "--" + name.replace("_", "-")
+
+
+def _plain_type(typ):
+    """``float | None`` -> float; ``int`` -> int; anything else unchanged."""
+    import types
+    import typing
+
+    if typing.get_origin(typ) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(typ) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return typ
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -119,6 +131,7 @@ def _add_grow(p: argparse.ArgumentParser) -> None:
     except ImportError:  # pragma: no cover - only while growth.nodes lacks its placement options
         return
     for name, (typ, text) in section_fields(NodePlacement).items():
+        typ = _plain_type(typ)
         if typ not in (int, float, bool):
             continue
         kind = "m" if "[m]" in text else ("count" if typ is int else "value")

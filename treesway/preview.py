@@ -207,7 +207,7 @@ def render_preview(
             figure says when it is not 1).
         tip_scale: magnification of the tip paths in the top view; ``None`` picks one so the paths
             are visible, and labels it.
-        width_inches: figure width [in].
+        width_inches: largest figure width [in] (a slender tree gets a narrower figure).
         dpi: resolution [pixels per inch].
 
     Returns:
@@ -261,19 +261,31 @@ def render_preview(
     scale = _auto_tip_scale(span, max_tip) if tip_scale is None else float(tip_scale)
 
     strip_w = pitch * len(frames) - gap
-    top_w = span * 1.3
-    fig_w = width_inches
-    strip_frac = strip_w / (strip_w + top_w * 1.25)
-    strip_h_in = fig_w * strip_frac * 0.92 * (height * 1.12) / strip_w
-    fig_h = max(2.8, strip_h_in / 0.72)
+    # Layout in inches: the strip's axes have exactly the aspect of its data (true shapes), the top
+    # view is a square as tall as the strip; the figure is at most ``width_inches`` wide and
+    # ``max_height`` tall.
+    x_range = strip_w + gap
+    y_lo, y_hi = z_lo - 0.10 * height, z_hi + 0.09 * height
+    y_range = y_hi - y_lo
+    left, mid, right, top_m, bottom_m = 0.1, 0.45, 0.15, 0.45, 0.75
+    max_height = 6.0
+    panel_h = (width_inches - left - mid - right) / (x_range / y_range + 1.0)
+    panel_h = min(panel_h, max_height)
+    strip_in = panel_h * x_range / y_range
+    fig_w = left + strip_in + mid + panel_h + right
+    fig_h = top_m + panel_h + bottom_m
     fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
-    ax = fig.add_axes([0.01, 0.16, strip_frac * 0.97, 0.70])
-    ax_top = fig.add_axes([strip_frac + 0.02, 0.16, 1.0 - strip_frac - 0.035, 0.70])
+    ax = fig.add_axes([left / fig_w, bottom_m / fig_h, strip_in / fig_w, panel_h / fig_h])
+    top_side = 0.86 * panel_h
+    ax_top = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m + 0.02 * panel_h) / fig_h,
+                           top_side / fig_w, top_side / fig_h])
+    cbar_ax = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m - 0.38) / fig_h,
+                            top_side / fig_w, 0.1 / fig_h])
 
     # --- side views, time running left to right
     ground_y = 0.0
     ax.set_xlim(h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap)
-    ax.set_ylim(z_lo - 0.06 * height, z_hi + 0.06 * height)
+    ax.set_ylim(y_lo, y_hi)
     ax.set_aspect("equal", adjustable="box")
     ax.axis("off")
     ghost_segs, ghost_r = _segments(tree, rest_pts, side)
@@ -327,9 +339,11 @@ def render_preview(
         paths = LineCollection(np.stack([a, b], axis=1), cmap=cm.viridis, norm=norm, linewidths=1.0, zorder=3)
         paths.set_array(t_mid)
         ax_top.add_collection(paths)
-        cbar = fig.colorbar(paths, ax=ax_top, orientation="horizontal", fraction=0.05, pad=0.04)
+        cbar = fig.colorbar(paths, cax=cbar_ax, orientation="horizontal")
         cbar.set_label("time [s]", fontsize=8)
         cbar.ax.tick_params(labelsize=7)
+    else:
+        cbar_ax.set_visible(False)
     ax_top.plot(rest[tips, 0], rest[tips, 1], ".", color="#444444", ms=1.5, zorder=4)
     label = "tip paths, from above" + (f"\n(sway ×{scale:g})" if scale != 1 else "")
     ax_top.set_title(label, fontsize=9, color="#333333")
@@ -342,7 +356,7 @@ def render_preview(
     title = _figure_title(motion, max_tip)
     if exaggerate != 1:
         title += f"  ·  side views: sway ×{exaggerate:g}"
-    fig.text(0.01, 0.97, title, ha="left", va="top", fontsize=10, color="#222222")
+    fig.text(left / fig_w, 1.0 - 0.12 / fig_h, title, ha="left", va="top", fontsize=10, color="#222222")
 
     for coll, rad in collections:
         coll.set_linewidths(_line_widths(ax, rad))
