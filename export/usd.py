@@ -1,0 +1,631 @@
+"""Bake a NodeTree's Motion to time-sampled USD: UsdSkel skeleton + animation, skinned tube, BasisCurves.
+
+Stage layout (``/Tree`` is the defaultPrim)::
+
+    /Tree                 SkelRoot, kind=component; time-sampled extent of all animated geometry
+    /Tree/Skeleton        Skeleton, one joint per node (paths parents-first, leaf names n0042),
+                          SkelBindingAPI with skel:animationSource -> Animation
+    /Tree/Skeleton/Animation  SkelAnimation: translations, rotations, scales at every kept sample
+    /Tree/Branches        Mesh, skinned (SkelBindingAPI, elementSize-2 joint influences)
+    /Tree/Leaves          Mesh of leaf quads, rigidly skinned to their nodes (when the tree has leaves)
+    /Tree/Curves          BasisCurves (linear, nonperiodic), one curve per branch chain of nodes,
+                          time-sampled points = node positions, widths = 2 x radius
+
+Joints, rest frames and skinning follow :mod:`export.skinning` (joint n at node n, +Y along the
+segment that ends at n, minimal rotations composed down the hierarchy). Bind transforms (world)
+and rest transforms (joint-local) are the rest pose; the geometry is authored in the rest pose with
+an identity ``geomBindTransform``.
+
+Time: frame ``k`` of the Motion is written at time code ``frame_time[k] * frame_rate`` (so
+``timeCodesPerSecond == framesPerSecond == frame_rate`` and time codes are seconds x fps).
+
+Joint-local transforms are computed against the parent's world transform *as USD will compose it
+from the stored float values*, so rounding does not accumulate down deep chains.
+
+Time-sample reduction ("model no more than a scene needs"), on when ``reduce_tolerance`` is given:
+
+1. *Still joints leave the animation.* A SkelAnimation may animate a subset of the skeleton's
+   joints; the others take their rest transforms. Walking down the tree, a joint is left out when
+   its rest local transform, composed on its parent as USD will compose it, keeps the joint within
+   half the tolerance of its simulated position (and half ``reduce_angle`` of its rotation) at every
+   frame. Joints still animated are re-targeted exactly, so errors do not run down the tree.
+2. *Interpolable frames are dropped.* UsdSkel stores one array of all animated joints per time
+   sample, so whole samples are dropped: starting from the first and last frame, the frame of worst
+   error in each interval is kept (Douglas-Peucker in time) until every original frame is reproduced
+   by USD's own interpolation (lerp of translations, slerp of rotations, composed down the tree)
+   within ``reduce_tolerance`` metres at every joint and curve point (and ``reduce_angle`` degrees
+   of joint rotation when given).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import numbers
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
+
+from export.skinning import (
+    joint_delta_rotation,
+    joint_rest_rotation,
+    node_levels,
+    quat_angle,
+    quat_conjugate,
+    quat_matrix,
+    quat_multiply,
+    quat_rotate,
+    quat_slerp,
+    skin_points,
+)
+from export.tube import INFLUENCE_COUNT, branch_chains, leaf_geometry, tube_geometry
+from growth.atomic import atomic_output
+from growth.nodes import NodeTree
+from sway.motion import Motion
+
+__all__ = ["UpAxis", "UsdWriteReport", "USD_SUFFIXES", "write_usd", "build_stage"]
+
+USD_SUFFIXES = (".usda", ".usdc", ".usdz")
+ROOT_PATH = "/Tree"
+_FRAME_CHUNK = 16  # frames skinned at once when bounding the animated mesh (memory bound)
+_BARK_COLOR = (0.36, 0.25, 0.16)
+_LEAF_COLOR = (0.22, 0.45, 0.15)
+
+
+class UpAxis(str, enum.Enum):
+    """Up axis of the written stage. Y rotates the data by -90 degrees about X (Z-up -> Y-up)."""
+
+    Z = "Z"
+    Y = "Y"
+
+
+@dataclass(frozen=True)
+class UsdWriteReport:
+    """What a USD export wrote.
+
+    Attributes:
+        path: the file written (None for a stage filled in memory).
+        frame_count: frames in the Motion.
+        sample_count: time samples written per animated attribute.
+        dropped_sample_count: frames left to interpolation (0 without reduction).
+        joint_count: joints in the skeleton (= nodes).
+        animated_joint_count: joints in the SkelAnimation (the rest take their rest transforms).
+        point_count: vertices of the skinned branch mesh (0 when not written).
+        curve_vertex_count: vertices of the BasisCurves (0 when not written).
+        leaf_count: leaf quads written.
+        bytes_written: size of the file (0 in memory).
+        bytes_saved: value bytes the reduction did not write (estimate of the file-size saving).
+        max_error: [m], largest joint/curve-point error of the written animation at any original
+            frame, as USD interpolates it (0 up to rounding without reduction).
+    """
+
+    path: Path | None
+    frame_count: int
+    sample_count: int
+    dropped_sample_count: int
+    joint_count: int
+    animated_joint_count: int
+    point_count: int
+    curve_vertex_count: int
+    leaf_count: int
+    bytes_written: int
+    bytes_saved: int
+    max_error: float
+
+
+# -- public entry points ---------------------------------------------------------------------------
+
+
+def write_usd(
+    path: str | os.PathLike,
+    motion: Motion,
+    *,
+    up_axis: UpAxis | str = UpAxis.Z,
+    reduce_tolerance: float | None = None,
+    reduce_angle: float | None = None,
+    metadata: dict | None = None,
+    mesh: bool = True,
+    curves: bool = True,
+    leaves: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> UsdWriteReport:
+    """Write ``motion`` to a USD file (.usda, .usdc or .usdz by suffix), atomically.
+
+    Args:
+        path: target file; an existing file is replaced only when the whole write succeeds.
+        motion: the Motion (its ``node_tree`` gives the tree).
+        up_axis: ``UpAxis.Z`` (default) or ``UpAxis.Y`` (data rotated, not only the flag).
+        reduce_tolerance: [m] or None; drop time samples that interpolation reproduces within this.
+        reduce_angle: [deg] or None; also bound joint rotation errors (needs ``reduce_tolerance``).
+        metadata: plain data for the root layer's customLayerData (settings, toolkit version).
+        mesh: write the skinned branch mesh.
+        curves: write the BasisCurves.
+        leaves: write the leaf quads (when the skeleton has leaves).
+        progress: called as ``progress(samples_done, samples_total)`` while samples are written.
+
+    Returns:
+        A :class:`UsdWriteReport`.
+
+    Raises:
+        ValueError: unknown suffix (the message lists the valid ones) or a bad option.
+        OSError: the folder does not exist or is not writable, or USD could not write the file.
+    """
+    target = Path(path)
+    suffix = target.suffix.lower()
+    if suffix not in USD_SUFFIXES:
+        raise ValueError(f"USD file {str(target)!r}: unknown suffix {target.suffix!r}; valid: {', '.join(USD_SUFFIXES)}")
+    stage = Usd.Stage.CreateInMemory()
+    report = build_stage(
+        stage,
+        motion,
+        up_axis=up_axis,
+        reduce_tolerance=reduce_tolerance,
+        reduce_angle=reduce_angle,
+        metadata=metadata,
+        mesh=mesh,
+        curves=curves,
+        leaves=leaves,
+        progress=progress,
+    )
+    with atomic_output(target) as tmp:
+        if suffix == ".usdz":
+            with tempfile.TemporaryDirectory(prefix=".usdz.", dir=target.parent) as folder:
+                inner = Path(folder) / f"{target.stem or 'tree'}.usdc"
+                _export_layer(stage, inner)
+                if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(inner)), str(tmp)):
+                    raise OSError(f"cannot write {str(target)!r}: USD could not package the usdz")
+        else:
+            _export_layer(stage, tmp)
+    return dataclasses.replace(report, path=target, bytes_written=target.stat().st_size)
+
+
+def build_stage(
+    stage: Usd.Stage,
+    motion: Motion,
+    *,
+    up_axis: UpAxis | str = UpAxis.Z,
+    reduce_tolerance: float | None = None,
+    reduce_angle: float | None = None,
+    metadata: dict | None = None,
+    mesh: bool = True,
+    curves: bool = True,
+    leaves: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> UsdWriteReport:
+    """Fill an existing stage (e.g. ``Usd.Stage.CreateInMemory()``) with the tree and its motion.
+
+    Arguments as :func:`write_usd`; the stage's metadata (up axis, units, time codes, default prim,
+    customLayerData) is set too.
+    """
+    if not isinstance(stage, Usd.Stage):
+        raise TypeError(f"stage must be a pxr.Usd.Stage, got {type(stage).__name__}")
+    if not isinstance(motion, Motion):
+        raise TypeError(f"motion must be a sway.motion.Motion, got {type(motion).__name__}")
+    if motion.frame_count < 1:
+        raise ValueError("motion has no frames to export")
+    try:
+        up = UpAxis(up_axis.value if isinstance(up_axis, UpAxis) else str(up_axis).upper())
+    except ValueError:
+        raise ValueError(f"up_axis must be one of {[a.value for a in UpAxis]}, got {up_axis!r}") from None
+    tol = _positive_or_none("reduce_tolerance", reduce_tolerance)
+    angle_deg = _positive_or_none("reduce_angle", reduce_angle)
+    if angle_deg is not None and tol is None:
+        raise ValueError("reduce_angle needs reduce_tolerance (the reduction is on when reduce_tolerance is given)")
+    angle_tol = None if angle_deg is None else math.radians(angle_deg)
+    if metadata is not None and not isinstance(metadata, dict):
+        raise TypeError(f"metadata must be a dict or None, got {type(metadata).__name__}")
+    if progress is not None and not callable(progress):
+        raise TypeError("progress must be callable or None")
+
+    tree, frames = _to_up_axis(motion.node_tree, motion.frame_position, up)
+    fps = float(motion.frame_rate)
+    time_code = motion.frame_time * fps
+    anim = _joint_animation(tree, frames, tol, angle_tol, time_code)
+
+    _stage_metadata(stage, up, fps, time_code, metadata, motion)
+    root = UsdSkel.Root.Define(stage, ROOT_PATH)
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+    stage.SetDefaultPrim(root.GetPrim())
+
+    skel = _write_skeleton(stage, tree, anim)
+    geo_point_count = 0
+    frame_box_parts = []
+    kept = anim.kept
+    if mesh:
+        tube = tube_geometry(tree)
+        _write_skinned_mesh(
+            stage, f"{ROOT_PATH}/Branches", skel, tube.point, tube.face.reshape(-1), np.full(tube.face.shape[0], 3),
+            tube.joint_index, tube.joint_weight, _BARK_COLOR, double_sided=False,
+        )
+        geo_point_count = tube.point.shape[0]
+        frame_box_parts.append(_skinned_box(tree, frames, anim.delta, tube.point, tube.joint_index, tube.joint_weight))
+    leaf_count = 0
+    if leaves and tree.skeleton.leaf_count:
+        leaf = leaf_geometry(tree)
+        leaf_count = leaf.face_vertex.shape[0]
+        if leaf_count:
+            idx = leaf.joint_index[:, None]
+            w = np.ones_like(idx, dtype=np.float64)
+            _write_skinned_mesh(
+                stage, f"{ROOT_PATH}/Leaves", skel, leaf.point, leaf.face_vertex.reshape(-1),
+                np.full(leaf_count, 4), idx, w, _LEAF_COLOR, double_sided=True,
+            )
+            frame_box_parts.append(_skinned_box(tree, frames, anim.delta, leaf.point, idx, w))
+    curve_attr = None
+    curve_vertex = np.zeros(0, dtype=np.int64)
+    if curves:
+        chains = branch_chains(tree.node_parent, tree.skeleton.point_branch[tree.node_point])
+        curve_vertex = chains.vertex
+        half_width = tree.node_radius[curve_vertex]
+        curve = UsdGeom.BasisCurves.Define(stage, f"{ROOT_PATH}/Curves")
+        curve.CreateTypeAttr(UsdGeom.Tokens.linear)
+        curve.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+        curve.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(chains.count.astype(np.int32)))
+        curve.CreateWidthsAttr(Vt.FloatArray.FromNumpy((2.0 * half_width).astype(np.float32)))
+        curve.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+        curve.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_BARK_COLOR)]))
+        curve_points = frames[:, curve_vertex, :]
+        pad = float(half_width.max())
+        curve_box = np.stack([curve_points.min(axis=1) - pad, curve_points.max(axis=1) + pad], axis=1)
+        frame_box_parts.append(curve_box)
+        curve_attr = (curve.CreatePointsAttr(), curve.CreateExtentAttr())
+    # SkelRoot extent: at each kept sample, the union of the geometry over the frames it spans
+    root_box = None
+    if frame_box_parts:
+        box = np.stack(
+            [np.min([p[:, 0] for p in frame_box_parts], axis=0), np.max([p[:, 1] for p in frame_box_parts], axis=0)],
+            axis=1,
+        )
+        root_box = _span_box(box, kept, 0.0 if tol is None else tol)
+    root_extent = root.CreateExtentAttr()
+
+    anim_prim = anim.prim
+    t_attr = anim_prim.CreateTranslationsAttr()
+    r_attr = anim_prim.CreateRotationsAttr()
+    s_attr = anim_prim.CreateScalesAttr()
+    scale = Vt.Vec3hArray.FromNumpy(np.ones((anim.animated.shape[0], 3), dtype=np.float16))
+    translation = anim.local_translation[:, anim.animated]
+    rotation = anim.local_rotation[:, anim.animated]
+    total = kept.shape[0]
+    for i, k in enumerate(kept):  # one Set per attribute per sample; each value one array call
+        tc = Usd.TimeCode(float(time_code[k]))
+        t_attr.Set(Vt.Vec3fArray.FromNumpy(translation[k]), tc)
+        r_attr.Set(Vt.QuatfArray.FromNumpy(rotation[k]), tc)
+        s_attr.Set(scale, tc)
+        if curve_attr is not None:
+            curve_attr[0].Set(Vt.Vec3fArray.FromNumpy(curve_points[k].astype(np.float32)), tc)
+            curve_attr[1].Set(Vt.Vec3fArray.FromNumpy(curve_box[k].astype(np.float32)), tc)
+        if root_box is not None:
+            root_extent.Set(Vt.Vec3fArray.FromNumpy(root_box[i].astype(np.float32)), tc)
+        if progress is not None:
+            progress(i + 1, total)
+
+    dropped = motion.frame_count - total
+    per_sample = anim.animated.shape[0] * (12 + 16 + 6) + curve_vertex.shape[0] * 12 + 2 * 24 * (1 + bool(curves))
+    still = tree.node_count - anim.animated.shape[0]
+    bytes_saved = dropped * per_sample + total * still * (12 + 16 + 6)
+    return UsdWriteReport(
+        path=None,
+        frame_count=motion.frame_count,
+        sample_count=int(total),
+        dropped_sample_count=int(dropped),
+        joint_count=tree.node_count,
+        animated_joint_count=int(anim.animated.shape[0]),
+        point_count=int(geo_point_count),
+        curve_vertex_count=int(curve_vertex.shape[0]),
+        leaf_count=int(leaf_count),
+        bytes_written=0,
+        bytes_saved=int(bytes_saved) if tol is not None else 0,
+        max_error=float(anim.max_error),
+    )
+
+
+# -- joints and their samples ----------------------------------------------------------------------
+
+
+@dataclass
+class _JointAnimation:
+    rest_rotation: np.ndarray  # (n, 4) world
+    rest_local_rotation: np.ndarray  # (n, 4)
+    rest_local_translation: np.ndarray  # (n, 3)
+    delta: np.ndarray  # (F, n, 4) rotation from rest
+    local_rotation: np.ndarray  # (F, n, 4) float32, sign-continuous in time
+    local_translation: np.ndarray  # (F, n, 3) float32
+    animated: np.ndarray  # joints in the SkelAnimation, skeleton order
+    kept: np.ndarray  # frame indices written
+    max_error: float
+    prim: UsdSkel.Animation | None = None
+
+
+def _joint_animation(
+    tree: NodeTree, frames: np.ndarray, tol: float | None, angle_tol: float | None, time_code: np.ndarray
+) -> _JointAnimation:
+    parent = tree.node_parent
+    levels = node_levels(parent)
+    q_rest = joint_rest_rotation(tree)
+    x_rest = tree.node_position
+    rest_lr = q_rest.copy()
+    rest_lt = x_rest.copy()
+    nz = np.arange(1, tree.node_count)
+    qpc = quat_conjugate(q_rest[parent[nz]])
+    rest_lr[nz] = quat_multiply(qpc, q_rest[nz])
+    rest_lt[nz] = quat_rotate(qpc, x_rest[nz] - x_rest[parent[nz]])
+
+    delta = joint_delta_rotation(tree, frames)
+    q_target = quat_multiply(delta, q_rest[None])
+    f, n = frames.shape[:2]
+    lrot = np.empty((f, n, 4))
+    ltr = np.empty((f, n, 3))
+    w_q = np.empty((f, n, 4))
+    x_q = np.empty((f, n, 3))
+    still = np.zeros(n, dtype=bool)
+    s_tol = None if tol is None else 0.5 * tol
+    s_ang = None if angle_tol is None else 0.5 * angle_tol
+    for depth, nodes in enumerate(levels):  # one vector step per tree level
+        if depth == 0:
+            wp = np.broadcast_to(np.array([0.0, 0.0, 0.0, 1.0]), (f, nodes.size, 4))
+            xp = np.zeros((f, nodes.size, 3))
+        else:
+            wp = w_q[:, parent[nodes]]
+            xp = x_q[:, parent[nodes]]
+        cand = np.zeros(nodes.size, dtype=bool)
+        if s_tol is not None and depth > 0:
+            ws = quat_multiply(wp, rest_lr[nodes][None])
+            xs = xp + quat_rotate(wp, rest_lt[nodes][None])
+            ok = np.linalg.norm(xs - frames[:, nodes], axis=-1).max(axis=0) <= s_tol
+            if s_ang is not None:
+                ok &= quat_angle(ws, q_target[:, nodes]).max(axis=0) <= s_ang
+            cand = ok
+        wpc = quat_conjugate(wp)
+        lr = quat_multiply(wpc, q_target[:, nodes])
+        lr = lr / np.linalg.norm(lr, axis=-1, keepdims=True)
+        lr = _sign_continuous(lr).astype(np.float32).astype(np.float64)
+        lt = quat_rotate(wpc, frames[:, nodes] - xp).astype(np.float32).astype(np.float64)
+        lr[:, cand] = rest_lr[nodes[cand]]
+        lt[:, cand] = rest_lt[nodes[cand]]
+        still[nodes] = cand
+        lrot[:, nodes] = lr
+        ltr[:, nodes] = lt
+        w_q[:, nodes] = quat_multiply(wp, lr)
+        x_q[:, nodes] = xp + quat_rotate(wp, lt)
+    animated = np.flatnonzero(~still)
+    kept = np.arange(f)
+    err = _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol)
+    if tol is not None and f > 2:
+        kept = np.array([0, f - 1])
+        while True:
+            err_pos, err_ang = _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol)
+            score = err_pos / tol
+            if angle_tol is not None:
+                score = np.maximum(score, err_ang / angle_tol)
+            bad = score > 0.98
+            if not np.any(bad):
+                err = (err_pos, err_ang)
+                break
+            interval = np.searchsorted(kept, np.arange(f), side="right") - 1
+            masked = np.where(bad, score, -1.0)
+            worst = np.full(kept.shape[0], -1.0)
+            np.maximum.at(worst, interval, masked)
+            pick = (masked == worst[interval]) & bad
+            # one frame (the first of the worst) per violated interval
+            _, first = np.unique(interval[pick], return_index=True)
+            kept = np.union1d(kept, np.flatnonzero(pick)[first])
+    return _JointAnimation(
+        rest_rotation=q_rest,
+        rest_local_rotation=rest_lr,
+        rest_local_translation=rest_lt,
+        delta=delta,
+        local_rotation=lrot.astype(np.float32),
+        local_translation=ltr.astype(np.float32),
+        animated=animated,
+        kept=kept,
+        max_error=float(err[0].max()),
+    )
+
+
+def _sign_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternion signs along frames (axis 0) so consecutive samples are in one hemisphere."""
+    if q.shape[0] < 2:
+        return q
+    flip = np.sum(q[1:] * q[:-1], axis=-1) < 0.0
+    sign = np.concatenate([np.ones((1,) + flip.shape[1:]), np.cumprod(np.where(flip, -1.0, 1.0), axis=0)])
+    return q * sign[..., None]
+
+
+def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol):
+    """Errors at every frame of the animation USD interpolates from the ``kept`` samples.
+
+    Returns:
+        (position error [m], rotation error [rad]) per frame, each shape (F,): the largest over
+        joints (compared with the simulated nodes) and curve points (linear in time).
+    """
+    f = frames.shape[0]
+    frame = np.arange(f)
+    if kept.shape[0] == f:
+        a = b = frame
+        s = np.zeros(f)
+    else:
+        i = np.clip(np.searchsorted(kept, frame, side="right") - 1, 0, kept.shape[0] - 2)
+        a, b = kept[i], kept[i + 1]
+        s = (time_code - time_code[a]) / (time_code[b] - time_code[a])
+    rot = quat_slerp(lrot[a], lrot[b], np.broadcast_to(s[:, None], lrot.shape[:2]))
+    tr = ltr[a] + s[:, None, None] * (ltr[b] - ltr[a])
+    w = np.empty_like(rot)
+    x = np.empty_like(tr)
+    for depth, nodes in enumerate(levels):
+        if depth == 0:
+            w[:, nodes] = rot[:, nodes]
+            x[:, nodes] = tr[:, nodes]
+        else:
+            wp = w[:, parent[nodes]]
+            w[:, nodes] = quat_multiply(wp, rot[:, nodes])
+            x[:, nodes] = x[:, parent[nodes]] + quat_rotate(wp, tr[:, nodes])
+    err_pos = np.linalg.norm(x - frames, axis=-1).max(axis=1)
+    curve = frames[a] + s[:, None, None] * (frames[b] - frames[a])
+    err_pos = np.maximum(err_pos, np.linalg.norm(curve - frames, axis=-1).max(axis=1))
+    err_ang = quat_angle(w, q_target).max(axis=1) if angle_tol is not None else np.zeros(f)
+    return err_pos, err_ang
+
+
+def _write_skeleton(stage: Usd.Stage, tree: NodeTree, anim: _JointAnimation) -> UsdSkel.Skeleton:
+    n = tree.node_count
+    width = max(4, len(str(n - 1)))
+    names = np.array([f"n{i:0{width}d}" for i in range(n)], dtype=object)
+    paths = names.copy()
+    parent = tree.node_parent
+    for nodes in node_levels(parent)[1:]:  # string paths built one tree level at a time
+        paths[nodes] = paths[parent[nodes]] + "/" + names[nodes]
+    skel = UsdSkel.Skeleton.Define(stage, f"{ROOT_PATH}/Skeleton")
+    skel.CreateJointsAttr(Vt.TokenArray(list(paths)))
+    skel.CreateJointNamesAttr(Vt.TokenArray(list(names)))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(_matrices(anim.rest_rotation, tree.node_position)))
+    skel.CreateRestTransformsAttr(
+        Vt.Matrix4dArray.FromNumpy(_matrices(anim.rest_local_rotation, anim.rest_local_translation))
+    )
+    prim = UsdSkel.Animation.Define(stage, f"{ROOT_PATH}/Skeleton/Animation")
+    prim.CreateJointsAttr(Vt.TokenArray(list(paths[anim.animated])))
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([prim.GetPath()])
+    anim.prim = prim
+    return skel
+
+
+def _matrices(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """Gf (row-vector) 4x4 matrices from quaternions and translations, shape (n, 4, 4)."""
+    m = np.zeros((rotation.shape[0], 4, 4))
+    m[:, :3, :3] = np.swapaxes(quat_matrix(rotation), 1, 2)
+    m[:, 3, :3] = translation
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def _write_skinned_mesh(stage, path, skel, point, face_index, face_count, joint_index, joint_weight, color, *, double_sided):
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(point.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(face_count, dtype=np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(face_index, dtype=np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDoubleSidedAttr(bool(double_sided))
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([point.min(axis=0), point.max(axis=0)]).astype(np.float32)))
+    mesh.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*color)]))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    size = joint_index.shape[1]
+    binding.CreateJointIndicesPrimvar(False, size).Set(Vt.IntArray.FromNumpy(joint_index.astype(np.int32).reshape(-1)))
+    binding.CreateJointWeightsPrimvar(False, size).Set(Vt.FloatArray.FromNumpy(joint_weight.astype(np.float32).reshape(-1)))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+    return mesh
+
+
+def _skinned_box(tree, frames, delta, point, joint_index, joint_weight) -> np.ndarray:
+    """Bounding box of skinned points at every frame, shape (F, 2, 3)."""
+    out = np.empty((frames.shape[0], 2, 3))
+    for c in range(0, frames.shape[0], _FRAME_CHUNK):  # chunks of frames bound the memory
+        posed = skin_points(point, joint_index, joint_weight, tree.node_position, frames[c : c + _FRAME_CHUNK], delta[c : c + _FRAME_CHUNK])
+        out[c : c + _FRAME_CHUNK, 0] = posed.min(axis=1)
+        out[c : c + _FRAME_CHUNK, 1] = posed.max(axis=1)
+    return out
+
+
+def _span_box(box: np.ndarray, kept: np.ndarray, pad: float) -> np.ndarray:
+    """Boxes for the kept samples that hold every frame they interpolate over, shape (kept, 2, 3)."""
+    if kept.shape[0] == box.shape[0]:
+        out = box.copy()
+    else:
+        lo = np.minimum.reduceat(box[:, 0], kept, axis=0)  # [kept[i], kept[i+1]) and the last frame
+        hi = np.maximum.reduceat(box[:, 1], kept, axis=0)
+        # interval i spans kept[i]..kept[i+1] inclusive
+        lo_i = np.minimum(lo[:-1], box[kept[1:], 0])
+        hi_i = np.maximum(hi[:-1], box[kept[1:], 1])
+        out = np.empty((kept.shape[0], 2, 3))
+        out[:, 0] = np.minimum(np.concatenate([lo_i[:1], lo_i]), np.concatenate([lo_i, lo_i[-1:]]))
+        out[:, 1] = np.maximum(np.concatenate([hi_i[:1], hi_i]), np.concatenate([hi_i, hi_i[-1:]]))
+    out[:, 0] -= pad
+    out[:, 1] += pad
+    return out
+
+
+# -- stage, axes, metadata -------------------------------------------------------------------------
+
+_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # -90 deg about X: Z-up -> Y-up
+
+
+def _to_up_axis(tree: NodeTree, frames: np.ndarray, up: UpAxis) -> tuple[NodeTree, np.ndarray]:
+    if up is UpAxis.Z:
+        return tree, frames
+    r = _Y_UP
+    sk = tree.skeleton
+    skeleton = dataclasses.replace(
+        sk,
+        point_position=sk.point_position @ r.T,
+        leaf_position=sk.leaf_position @ r.T,
+        leaf_normal=sk.leaf_normal @ r.T,
+    )
+    turned = dataclasses.replace(
+        tree, skeleton=skeleton, node_position=tree.node_position @ r.T, root_direction=r @ tree.root_direction
+    )
+    return turned, frames @ r.T
+
+
+def _stage_metadata(stage, up: UpAxis, fps: float, time_code: np.ndarray, metadata, motion: Motion) -> None:
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up is UpAxis.Y else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(float(time_code[0]))
+    stage.SetEndTimeCode(float(time_code[-1]))
+    data = _plain(metadata or {})
+    data["treeswayMotion"] = {
+        "status": motion.status.value,
+        "message": motion.message,
+        "frameCount": int(motion.frame_count),
+        "frameRate": float(motion.frame_rate),
+        "maxStretch": float(motion.max_stretch),
+    }
+    stage.GetRootLayer().customLayerData = data
+
+
+def _plain(value):
+    """Metadata as values a USD dictionary holds: dicts, strings, numbers, bools, lists of one kind."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items() if v is not None}
+    if isinstance(value, enum.Enum):
+        return _plain(value.value)
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, tuple, np.ndarray)):
+        items = [_plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+        if items and all(isinstance(v, str) for v in items):
+            return Vt.StringArray(items)
+        if items and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
+            return Vt.DoubleArray([float(v) for v in items])
+        return str(items)
+    return str(value)
+
+
+def _positive_or_none(name: str, value) -> float | None:
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number or None, got {value!r}") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"{name} must be > 0 and finite, got {value!r}")
+    return v
+
+
+def _export_layer(stage: Usd.Stage, path: Path) -> None:
+    if not stage.GetRootLayer().Export(str(path)):
+        raise OSError(f"USD could not write {str(path)!r}")
