@@ -423,8 +423,11 @@ class _SkeletonGraph:
 def _interval(pos: np.ndarray, arc: np.ndarray, i: int, j: int, seg_max: float, dev_max: float, tiny: float):
     """Violation and split point of the chain interval [i, j] (None if it has no interior point).
 
-    The split point depends on the geometry only (not on the tolerances), so loosening a tolerance
-    removes splits without moving the others: the node count can only fall.
+    The violation is ``max(arc / max_segment_length, deviation / max_chord_deviation)``. An interval
+    that deviates too far is split at its farthest point from the chord (a point that does not
+    depend on the tolerances); one that is only too long is split where its ``m = ceil(arc /
+    max_segment_length)`` equal pieces would meet nearest the middle, so a straight run gets
+    ``m`` node segments, not the next power of two.
     """
     if j - i < 2:
         return None
@@ -432,18 +435,26 @@ def _interval(pos: np.ndarray, arc: np.ndarray, i: int, j: int, seg_max: float, 
     d = pos[j] - a
     chord2 = float(d @ d)
     inner = pos[i + 1 : j] - a
+    length = float(arc[j] - arc[i])
     if chord2 <= tiny * tiny:
         dev = np.sqrt(np.einsum("ij,ij->i", inner, inner))
-        violation = math.inf
+        dev_ratio = math.inf
     else:
         t = np.clip(inner @ d / chord2, 0.0, 1.0)
         off = inner - t[:, None] * d[None, :]
         dev = np.sqrt(np.einsum("ij,ij->i", off, off))
-        violation = max((arc[j] - arc[i]) / seg_max, float(dev.max()) / dev_max)
+        dev_ratio = float(dev.max()) / dev_max
+    len_ratio = length / seg_max
     s = arc[i + 1 : j]
-    balance = np.minimum(s - arc[i], arc[j] - s)
-    k = i + 1 + int(np.argmax(dev + 0.5 * balance))
-    return violation, k
+    if dev_ratio > 1.0 + 1e-9:
+        # the farthest point from the chord; the small balance term picks the middle of straight runs
+        balance = np.minimum(s - arc[i], arc[j] - s)
+        k = i + 1 + int(np.argmax(dev + 0.02 * balance))
+    else:
+        m = max(2, math.ceil(len_ratio - 1e-9))
+        target = arc[i] + length * (m // 2) / m
+        k = i + 1 + int(np.argmin(np.abs(s - target)))
+    return max(dev_ratio, len_ratio), k
 
 
 def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) -> NodeTree:
@@ -543,7 +554,7 @@ def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) 
             seq += 1
     while heap:
         neg_v, _s, c, i, j, k = heap[0]
-        if -neg_v <= 1.0 or (budget is not None and count >= budget):
+        if -neg_v <= 1.0 + 1e-9 or (budget is not None and count >= budget):
             break
         heapq.heappop(heap)
         idx, cp, arc = chain_data[c]
