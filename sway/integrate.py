@@ -1,0 +1,785 @@
+"""Time integrators for the sway model (semi-implicit Euler, velocity Verlet, implicit) and `simulate`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time as _time
+from typing import Any, Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from sway.motion import Motion, SwayStatus
+from sway.wind import Wind
+
+__all__ = [
+    "Integrator",
+    "IntegratorSymplecticEuler",
+    "IntegratorVerlet",
+    "IntegratorImplicit",
+    "ImplicitMethod",
+    "INTEGRATORS",
+    "integrator_class",
+    "integrator_names",
+    "register_integrator",
+    "max_angular_frequency",
+    "simulate",
+]
+
+
+# -- the model's largest frequency -------------------------------------------------------------------
+
+
+def _free_dofs(model: Any) -> np.ndarray:
+    free = ~np.asarray(model.node_fixed, dtype=bool)
+    return np.flatnonzero(np.repeat(free, 3))
+
+
+def max_angular_frequency(model: Any, position: np.ndarray | None = None) -> float:
+    """Largest natural angular frequency omega_max [rad/s] of the model linearised at ``position``.
+
+    It is ``sqrt(lambda_max)`` of ``M^-1 K`` on the free degrees of freedom, with ``K`` the model's
+    stiffness matrix (``model.stiffness_matrix(position)``, (3N, 3N), ``K = -dF/dx``) and ``M`` the
+    lumped node masses. A symmetric ``K`` is scaled to ``M^-1/2 K M^-1/2`` and solved by Lanczos
+    (``eigsh``); a non-symmetric one (the literal reading) by Arnoldi on ``M^-1 K``, taking the
+    largest eigenvalue modulus. Small problems use a dense solve. If the iterative solve fails to
+    converge, the Gershgorin bound (an upper bound, so a safe step) is returned.
+
+    Args:
+        model: a SwayModel.
+        position: [m], (N, 3); linearisation point, default the rest state.
+    """
+    K = sp.csr_matrix(model.stiffness_matrix() if position is None else model.stiffness_matrix(position))
+    free = _free_dofs(model)
+    if free.size == 0:
+        return 0.0
+    mass = np.repeat(np.asarray(model.node_mass, dtype=np.float64), 3)[free]
+    Kf = K[free][:, free]
+    scale = sp.diags(1.0 / np.sqrt(mass))
+    S = sp.csr_matrix(scale @ Kf @ scale)
+    asym = abs(S - S.T).max() if S.nnz else 0.0
+    big = abs(S).max() if S.nnz else 0.0
+    symmetric = asym <= 1e-8 * max(big, 1e-300)
+    if S.shape[0] <= 600:
+        dense = S.toarray()
+        if symmetric:
+            lam = float(np.linalg.eigvalsh(0.5 * (dense + dense.T))[-1])
+        else:
+            lam = float(np.abs(np.linalg.eigvals(dense)).max())
+        return math.sqrt(max(lam, 0.0))
+    try:
+        if symmetric:
+            S = 0.5 * (S + S.T)
+            lam = float(spla.eigsh(S, k=1, which="LA", tol=1e-4, maxiter=5000, return_eigenvectors=False)[0])
+        else:
+            lam = float(np.abs(spla.eigs(S, k=1, which="LM", tol=1e-4, maxiter=5000,
+                                         return_eigenvectors=False)).max())
+    except (spla.ArpackNoConvergence, spla.ArpackError):
+        lam = float(abs(S).sum(axis=1).max())  # Gershgorin: lambda_max <= max absolute row sum
+    return math.sqrt(max(lam, 0.0))
+
+
+def _first_angular_frequency(model: Any) -> float:
+    """omega_1 [rad/s]: the model's own estimate (``first_frequency``) or shift-invert Lanczos."""
+    w1 = getattr(model, "first_frequency", None)
+    if w1 is not None and math.isfinite(w1) and w1 > 0:
+        return float(w1)
+    free = _free_dofs(model)
+    K = sp.csr_matrix(model.stiffness_matrix())[free][:, free]
+    M = sp.diags(np.repeat(np.asarray(model.node_mass, dtype=np.float64), 3)[free])
+    try:
+        lam = float(spla.eigsh(0.5 * (K + K.T), k=1, M=M, sigma=0.0, which="LM", return_eigenvectors=False)[0])
+    except Exception:  # a singular or odd stiffness: no accuracy limit rather than a crash
+        return 0.0
+    return math.sqrt(lam) if lam > 0 else 0.0
+
+
+# -- integrators -------------------------------------------------------------------------------------
+
+
+def _check_model(model: Any) -> None:
+    needed = ("node_count", "node_mass", "node_fixed", "internal_force", "drag_force", "stiffness_matrix")
+    missing = [n for n in needed if not hasattr(model, n)]
+    if missing:
+        raise TypeError(f"integrator model must be a SwayModel (lacks {', '.join(missing)}), got {type(model).__name__}")
+
+
+class Integrator:
+    """Base of the integrator family: ``Integrator(model, *, options)``, ``step``, ``stable_step``.
+
+    The total force on the nodes is ``model.internal_force(x) + model.damping_force(v) +
+    model.drag_force(x, v, wind.velocity(t, x))``; fixed nodes never move (their inverse mass is 0
+    and their velocity is held at 0).
+
+    Args:
+        model: the SwayModel to advance.
+        safety: factor (0, 1] applied to the explicit stability limit ``2 / omega_max`` by
+            :meth:`stable_step`.
+    """
+
+    name: str = ""
+    #: True for methods with a step limit (explicit); False for unconditionally stable ones.
+    explicit: bool = True
+
+    def __init__(self, model: Any, *, safety: float = 0.8) -> None:
+        _check_model(model)
+        if isinstance(safety, bool) or not isinstance(safety, (int, float)) or not (0.0 < safety <= 1.0):
+            raise ValueError(f"{type(self).__name__} safety must be in (0, 1], got {safety!r}")
+        self.model = model
+        self.safety = float(safety)
+        n = int(model.node_count)
+        self._node_count = n
+        fixed = np.asarray(model.node_fixed, dtype=bool)
+        mass = np.asarray(model.node_mass, dtype=np.float64)
+        if mass.shape != (n,) or np.any(mass[~fixed] <= 0) or not np.all(np.isfinite(mass)):
+            raise ValueError("model.node_mass must be finite and > 0 on every moving node")
+        self._free = (~fixed).astype(np.float64)[:, None]  # (N, 1): 1 moving, 0 fixed
+        self._inv_mass = np.where(fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))[:, None]  # (N, 1)
+        self._mass3 = np.repeat(mass, 3)
+        self._omega_max: float | None = None
+        self._has_damping = hasattr(model, "damping_force")
+        self._node_damping = np.asarray(getattr(model, "node_damping", np.zeros(n)), dtype=np.float64)
+
+    # -- forces ----------------------------------------------------------------------------------
+
+    def _velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray) -> np.ndarray:
+        """Damping + drag [N], (N, 3)."""
+        f = self.model.drag_force(position, velocity, wind_velocity)
+        if self._has_damping:
+            f = f + self.model.damping_force(velocity)
+        else:
+            f = f - self._node_damping[:, None] * velocity
+        return f
+
+    def _force(self, time: float, position: np.ndarray, velocity: np.ndarray, wind: Wind) -> np.ndarray:
+        """Total force [N], (N, 3), with the wind sampled at (time, position)."""
+        w = wind.velocity(time, position)
+        return self.model.internal_force(position) + self._velocity_force(position, velocity, w)
+
+    # -- interface -------------------------------------------------------------------------------
+
+    def omega_max(self) -> float:
+        """Largest natural angular frequency of the model at rest [rad/s] (cached)."""
+        if self._omega_max is None:
+            self._omega_max = max_angular_frequency(self.model)
+        return self._omega_max
+
+    def stable_step(self) -> float:
+        """Largest step [s] this method can take on the model: ``safety * 2 / omega_max`` for the
+        explicit methods (their linear stability limit), ``inf`` for the implicit one."""
+        if not self.explicit:
+            return math.inf
+        w = self.omega_max()
+        return math.inf if w == 0.0 else self.safety * 2.0 / w
+
+    def suggested_step(self) -> float:
+        """The step [s] :func:`simulate` takes when not told one (before fitting it to the frames):
+        the stable step for the explicit methods."""
+        return self.stable_step()
+
+    def reset(self, state: Any) -> None:
+        """Forget any history (called by :func:`simulate` before the first step)."""
+
+    def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:  # pragma: no cover
+        """Advance ``state_in`` by ``dt`` [s] under ``wind``, writing into ``state_out`` (may be the same)."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict:
+        """The integrator's name and options, as plain data (recorded in Motion.settings)."""
+        return {"name": self.name, "safety": self.safety}
+
+    def _check_step(self, state_in: Any, state_out: Any, dt: float) -> float:
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.floating)) or not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"{type(self).__name__}.step dt must be a finite number > 0 s, got {dt!r}")
+        shape = (self._node_count, 3)
+        for label, s in (("state_in", state_in), ("state_out", state_out)):
+            if np.shape(s.position) != shape or np.shape(s.velocity) != shape:
+                raise ValueError(f"{type(self).__name__}.step {label} must hold ({shape[0]}, 3) arrays")
+        return float(dt)
+
+
+class IntegratorSymplecticEuler(Integrator):
+    """The paper's semi-implicit (symplectic) Euler: ``v += dt a(x, v)``, then ``x += dt v``.
+
+    First order; explicit, stable for ``dt < 2 / omega_max`` (undamped).
+    """
+
+    name = "symplectic-euler"
+
+    def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
+        h = self._check_step(state_in, state_out, dt)
+        x0, v0 = state_in.position, state_in.velocity
+        f = self._force(float(state_in.time), x0, v0, wind)
+        f *= self._inv_mass
+        f *= h
+        np.add(v0, f, out=state_out.velocity)
+        state_out.velocity *= self._free
+        np.multiply(state_out.velocity, h, out=f)
+        np.add(x0, f, out=state_out.position)
+        state_out.time = float(state_in.time) + h
+
+
+class IntegratorVerlet(Integrator):
+    """Velocity Verlet, second order, one internal-force evaluation per step.
+
+    ``v_half = v0 + dt/2 a0``; ``x1 = x0 + dt v_half``; ``a1 = a(x1, v0 + dt a0)`` (the velocity
+    forces see a first-order prediction of ``v1``, which keeps the method second order with damping
+    and drag); ``v1 = v_half + dt/2 a1``. The elastic force and wind at ``x1`` are kept for the next
+    step. Explicit, stable for ``dt < 2 / omega_max`` (undamped).
+    """
+
+    name = "verlet"
+
+    def __init__(self, model: Any, *, safety: float = 0.8) -> None:
+        super().__init__(model, safety=safety)
+        self._cache: tuple | None = None  # (time, position copy, wind, internal force, wind velocity)
+
+    def reset(self, state: Any) -> None:
+        self._cache = None
+
+    def _start_forces(self, t: float, x0: np.ndarray, wind: Wind) -> tuple[np.ndarray, np.ndarray]:
+        c = self._cache
+        if c is not None and c[0] == t and c[2] is wind and np.array_equal(c[1], x0):
+            return c[3], c[4]
+        return self.model.internal_force(x0), wind.velocity(t, x0)
+
+    def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
+        h = self._check_step(state_in, state_out, dt)
+        t0 = float(state_in.time)
+        x0, v0 = state_in.position, state_in.velocity
+        f_int0, w0 = self._start_forces(t0, x0, wind)
+        a0 = (f_int0 + self._velocity_force(x0, v0, w0)) * self._inv_mass
+        v_pred = (v0 + h * a0) * self._free
+        v_half = (v0 + (0.5 * h) * a0) * self._free
+        x1 = x0 + h * v_half
+        t1 = t0 + h
+        f_int1 = self.model.internal_force(x1)
+        w1 = wind.velocity(t1, x1)
+        a1 = (f_int1 + self._velocity_force(x1, v_pred, w1)) * self._inv_mass
+        np.multiply(a1, 0.5 * h, out=a1)
+        np.add(v_half, a1, out=state_out.velocity)
+        state_out.velocity *= self._free
+        state_out.position[...] = x1
+        state_out.time = t1
+        self._cache = (t1, x1, wind, f_int1, w1)
+
+
+class ImplicitMethod:
+    """Names of the implicit schemes offered by :class:`IntegratorImplicit`."""
+
+    BACKWARD_EULER = "backward-euler"
+    TRAPEZOID = "trapezoid"
+    BDF2 = "bdf2"
+    ALL = (BACKWARD_EULER, TRAPEZOID, BDF2)
+
+
+class IntegratorImplicit(Integrator):
+    """An implicit integrator, stable at any step, with a sparse Newton solve.
+
+    Every scheme is written as ``x1 = X + a v1`` and ``M (v1 - V) = a f(x1, v1) + G``:
+
+    - ``"backward-euler"``: ``X = x0, V = v0, a = dt, G = 0`` (first order, L-stable; strong
+      numerical damping of fast modes, and of slow ones at large steps);
+    - ``"trapezoid"`` (Newmark average acceleration): ``X = x0 + dt/2 v0, V = v0, a = dt/2,
+      G = dt/2 f(x0, v0)`` (second order, no numerical damping, A-stable for linear problems);
+    - ``"bdf2"`` (the default): ``X = (4 x0 - x_-1) / 3, V = (4 v0 - v_-1) / 3, a = 2 dt / 3,
+      G = 0`` (second order, L-stable: fast stiff modes such as the axial ones are damped while the
+      slow sway modes keep their energy far better than with backward Euler). The first step, and
+      any step whose input is not the previous output, uses backward Euler.
+
+    The Newton iteration solves for ``dv = v1 - v0`` with ``J = M + a C + a^2 K`` (``K`` the
+    model's stiffness matrix, ``C = -d(damping + drag)/dv``, per node 3x3 blocks found by central
+    differences of the model's damping and drag forces). The first iterate linearises ``f`` about
+    ``(x0, v0)`` (Baraff and Witkin's linearly implicit step): ``J dv = M (V - v0) + a f0 -
+    a K (X - x0 + a v0) + G``; each further iteration (``newton_iterations > 1``) evaluates the
+    true residual at the iterate and corrects with the same factorisation. The wind acts at the end
+    of the step (at its middle for the trapezoid), sampled at ``x0``.
+
+    The matrix is restricted to the moving nodes and ordered leaves first (reverse of the tree's
+    parents-first order), which eliminates a tree with almost no fill-in; SuperLU (``splu``)
+    factors it with that natural order.
+
+    Args:
+        model: the SwayModel.
+        method: ``"bdf2"`` (default), ``"trapezoid"`` or ``"backward-euler"``.
+        newton_iterations: Newton iterations per step (>= 1); 1 is the linearly implicit step.
+        newton_tolerance: stop iterating once the correction is below this [m/s] (max norm).
+        jacobian_update: re-evaluate the stiffness and damping Jacobians and refactor every this
+            many steps (>= 1); between updates the old factorisation is reused (with a step-size
+            change forcing an update).
+        steps_per_period: accuracy, not stability: :meth:`suggested_step` (what :func:`simulate`
+            uses when not given ``dt``) is the first natural period over this (> 0). At 20 steps
+            per period BDF2's numerical damping ratio of that mode is about 0.6 % (backward Euler's
+            about 15 %), small against the physical 5 %.
+        safety: unused by this method (kept for the common constructor shape).
+    """
+
+    name = "implicit"
+    explicit = False
+
+    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 1,
+                 newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
+                 safety: float = 0.8) -> None:
+        super().__init__(model, safety=safety)
+        if isinstance(steps_per_period, bool) or not isinstance(steps_per_period, (int, float)) or not (
+                steps_per_period > 0 and math.isfinite(steps_per_period)):
+            raise ValueError(f"IntegratorImplicit steps_per_period must be a finite number > 0, got {steps_per_period!r}")
+        self.steps_per_period = float(steps_per_period)
+        if method not in ImplicitMethod.ALL:
+            raise ValueError(f"IntegratorImplicit method must be one of {', '.join(ImplicitMethod.ALL)}, got {method!r}")
+        for label, value in (("newton_iterations", newton_iterations), ("jacobian_update", jacobian_update)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"IntegratorImplicit {label} must be an integer >= 1, got {value!r}")
+        if not (isinstance(newton_tolerance, (int, float)) and newton_tolerance >= 0):
+            raise ValueError(f"IntegratorImplicit newton_tolerance must be >= 0, got {newton_tolerance!r}")
+        self.method = method
+        self.newton_iterations = int(newton_iterations)
+        self.newton_tolerance = float(newton_tolerance)
+        self.jacobian_update = int(jacobian_update)
+        n = self._node_count
+        free_dofs = _free_dofs(model)
+        # leaves-first order of the free dofs: reverse node order, xyz kept together
+        order = free_dofs[np.argsort(-(free_dofs // 3) * 3 + free_dofs % 3, kind="stable")]
+        self._dof_order = order  # position in the system -> global dof
+        self._dof_slot = np.full(3 * n, -1, dtype=np.int64)  # global dof -> position in the system
+        self._dof_slot[order] = np.arange(order.size)
+        self._steps_since_update = 0
+        self._K: sp.csr_matrix | None = None
+        self._C_blocks: np.ndarray | None = None
+        self._lu: dict[float, Any] = {}
+        self._history: tuple | None = None  # (time, dt, x_prev, v_prev, x_out copy)
+        self.factorizations = 0  # how many times the matrix was factored (for benchmarks)
+
+    def suggested_step(self) -> float:
+        """The first natural period over ``steps_per_period`` [s] (an accuracy limit; any step is stable)."""
+        w1 = _first_angular_frequency(self.model)
+        return math.inf if w1 <= 0 else 2.0 * math.pi / w1 / self.steps_per_period
+
+    def reset(self, state: Any) -> None:
+        self._history = None
+        self._K = None
+        self._lu = {}
+        self._steps_since_update = 0
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "method": self.method, "newton_iterations": self.newton_iterations,
+                "newton_tolerance": self.newton_tolerance, "jacobian_update": self.jacobian_update,
+                "steps_per_period": self.steps_per_period}
+
+    # -- Jacobians -------------------------------------------------------------------------------
+
+    def _velocity_jacobian(self, x: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """C = -d(damping + drag)/dv as per-node 3x3 blocks [N s/m], (N, 3, 3), by central differences."""
+        n = self._node_count
+        blocks = np.empty((n, 3, 3))
+        scale = 1e-6 * (1.0 + np.abs(np.asarray(w) - v).max())
+        for c in range(3):
+            vp = v.copy()
+            vp[:, c] += scale
+            vm = v.copy()
+            vm[:, c] -= scale
+            blocks[:, :, c] = -(self._velocity_force(x, vp, w) - self._velocity_force(x, vm, w)) / (2.0 * scale)
+        return blocks
+
+    def _update_jacobian(self, x: np.ndarray, v: np.ndarray, w: np.ndarray) -> None:
+        self._K = sp.csr_matrix(self.model.stiffness_matrix(x))
+        self._C_blocks = self._velocity_jacobian(x, v, w)
+        self._lu = {}
+        self._steps_since_update = 0
+
+    def _factor(self, a: float) -> Any:
+        lu = self._lu.get(a)
+        if lu is not None:
+            return lu
+        n = self._node_count
+        K = self._K.tocoo()
+        node = np.arange(n)
+        # C blocks and M as coo entries
+        br = (3 * node[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
+        bc = (3 * node[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1)
+        rows = np.concatenate([K.row, br.reshape(-1), np.arange(3 * n)])
+        cols = np.concatenate([K.col, bc.reshape(-1), np.arange(3 * n)])
+        data = np.concatenate([(a * a) * K.data, a * self._C_blocks.reshape(-1), self._mass3])
+        r = self._dof_slot[rows]
+        c = self._dof_slot[cols]
+        keep = (r >= 0) & (c >= 0)
+        size = self._dof_order.size
+        A = sp.csc_matrix((data[keep], (r[keep], c[keep])), shape=(size, size))
+        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.1, options={"SymmetricMode": True})
+        self._lu[a] = lu
+        self.factorizations += 1
+        return lu
+
+    def _solve(self, lu: Any, rhs: np.ndarray) -> np.ndarray:
+        """Solve for the free dofs; rhs and result are (N, 3), zero on fixed nodes."""
+        b = rhs.reshape(-1)[self._dof_order]
+        out = np.zeros(3 * self._node_count)
+        out[self._dof_order] = lu.solve(b)
+        return out.reshape(-1, 3)
+
+    def _C_apply(self, u: np.ndarray) -> np.ndarray:
+        return np.einsum("nij,nj->ni", self._C_blocks, u)
+
+    # -- the step --------------------------------------------------------------------------------
+
+    def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
+        h = self._check_step(state_in, state_out, dt)
+        t0 = float(state_in.time)
+        x0 = np.array(state_in.position, dtype=np.float64)
+        v0 = np.array(state_in.velocity, dtype=np.float64) * self._free
+        method = self.method
+        hist = self._history
+        use_bdf2 = (method == ImplicitMethod.BDF2 and hist is not None and hist[0] == t0 and hist[1] == h
+                    and np.array_equal(hist[4], x0))
+        if method == ImplicitMethod.TRAPEZOID:
+            a = 0.5 * h
+            t_force = t0 + 0.5 * h
+            X = x0 + a * v0
+            V = v0
+        elif use_bdf2:
+            a = 2.0 * h / 3.0
+            t_force = t0 + h
+            X = (4.0 * x0 - hist[2]) / 3.0
+            V = (4.0 * v0 - hist[3]) / 3.0
+        else:  # backward Euler (also BDF2's start-up step)
+            a = h
+            t_force = t0 + h
+            X = x0
+            V = v0
+        w = wind.velocity(t_force, x0)
+        f0 = self.model.internal_force(x0) + self._velocity_force(x0, v0, w)
+        G = a * f0 if method == ImplicitMethod.TRAPEZOID else None
+        if self._K is None or self._steps_since_update >= self.jacobian_update:
+            self._update_jacobian(x0, v0, w)
+        lu = self._factor(a)
+        mass = self._mass3.reshape(-1, 3)
+        # first (linearised) iterate
+        shift = X - x0 + a * v0
+        rhs = mass * (V - v0) + a * f0 - a * (self._K @ shift.reshape(-1)).reshape(-1, 3)
+        if G is not None:
+            rhs += G
+        rhs *= self._free
+        dv = self._solve(lu, rhs)
+        v1 = v0 + dv
+        for _ in range(self.newton_iterations - 1):
+            x1 = X + a * v1
+            f1 = self.model.internal_force(x1) + self._velocity_force(x1, v1, w)
+            res = mass * (v1 - V) - a * f1
+            if G is not None:
+                res -= G
+            res *= self._free
+            delta = self._solve(lu, -res)
+            v1 += delta
+            if np.abs(delta).max() <= self.newton_tolerance:
+                break
+        x1 = X + a * v1
+        self._steps_since_update += 1
+        if method == ImplicitMethod.BDF2:
+            self._history = (t0 + h, h, x0, v0, x1.copy())
+        state_out.position[...] = x1
+        state_out.velocity[...] = v1
+        state_out.time = t0 + h
+
+
+# -- registry ----------------------------------------------------------------------------------------
+
+#: name -> integrator class; the one place text names of integrators are resolved.
+INTEGRATORS: dict[str, type] = {
+    IntegratorSymplecticEuler.name: IntegratorSymplecticEuler,
+    IntegratorVerlet.name: IntegratorVerlet,
+    IntegratorImplicit.name: IntegratorImplicit,
+}
+
+
+def integrator_names() -> list[str]:
+    """The valid integrator names, sorted."""
+    return sorted(INTEGRATORS)
+
+
+def integrator_class(name: str) -> type:
+    """The integrator class registered as ``name``.
+
+    Raises:
+        ValueError: unknown name (the message lists the valid ones).
+    """
+    if not isinstance(name, str) or name not in INTEGRATORS:
+        raise ValueError(f"unknown integrator {name!r}; valid integrators: {', '.join(integrator_names())}")
+    return INTEGRATORS[name]
+
+
+def register_integrator(name: str, cls: type, *, replace: bool = False) -> None:
+    """Make ``cls`` available as ``name`` (e.g. ``sway.modal`` registers ``"modal"``).
+
+    ``cls`` must follow the family's shape: ``cls(model, **options)`` with ``step(state_in,
+    state_out, wind, dt)`` and ``stable_step()``; an optional ``reset(state)`` is called by
+    :func:`simulate` before the first step.
+
+    Raises:
+        ValueError: a bad name, or a name already taken by another class (unless ``replace``).
+        TypeError: ``cls`` is not a class with ``step`` and ``stable_step``.
+    """
+    if not isinstance(name, str) or not name or name != name.strip().lower() or " " in name:
+        raise ValueError(f"integrator name must be a non-empty lower-case word (kebab-case), got {name!r}")
+    if not isinstance(cls, type) or not callable(getattr(cls, "step", None)) or not callable(getattr(cls, "stable_step", None)):
+        raise TypeError(f"register_integrator({name!r}): {cls!r} is not a class with step() and stable_step()")
+    if name in INTEGRATORS and INTEGRATORS[name] is not cls and not replace:
+        raise ValueError(f"integrator name {name!r} is already registered to {INTEGRATORS[name].__name__}")
+    INTEGRATORS[name] = cls
+
+
+# -- simulate ----------------------------------------------------------------------------------------
+
+
+def _finite_number(name: str, value: Any, *, positive: bool = False, allow_zero: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"simulate {name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"simulate {name} must be finite, got {value!r}")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"simulate {name} must be {'> 0' if not allow_zero else '>= 0'}, got {value!r}")
+    return v
+
+
+def _plain(value: Any) -> Any:
+    """JSON-friendly copy: enums to values, inf/nan to None, arrays/tuples to lists."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if hasattr(value, "value") and hasattr(type(value), "__members__"):
+        return value.value
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (str, int, bool)) or value is None:
+        return value
+    if dataclasses.is_dataclass(value):
+        return _plain(dataclasses.asdict(value))
+    return str(value)
+
+
+def _model_settings(model: Any) -> dict:
+    out = {}
+    for key in ("reading", "axial", "gravity", "axial_softening", "inextensible"):
+        if hasattr(model, key):
+            out[key] = _plain(getattr(model, key))
+    out["node_count"] = int(model.node_count)
+    return out
+
+
+def _new_state(time: float, position: np.ndarray, velocity: np.ndarray) -> Any:
+    from sway.state import SwayState
+
+    return SwayState(time=float(time), position=np.array(position, dtype=np.float64),
+                     velocity=np.array(velocity, dtype=np.float64))
+
+
+def _segment_stretch(model: Any, position: np.ndarray) -> np.ndarray:
+    """|l - l0| / l0 of the segment ending at each node (0 for the root), (N,)."""
+    tree = model.node_tree
+    parent = tree.node_parent
+    rest = np.asarray(tree.segment_length)
+    out = np.zeros(tree.node_count)
+    seg = position[1:] - position[parent[1:]]
+    out[1:] = np.abs(np.linalg.norm(seg, axis=1) - rest[1:]) / rest[1:]
+    return out
+
+
+def simulate(
+    model: Any,
+    wind: Wind,
+    *,
+    integrator: str | type | Integrator = "implicit",
+    integrator_options: dict | None = None,
+    duration: float,
+    frame_rate: float = 24.0,
+    dt: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    start_state: Any = None,
+    stretch_limit: float = 0.5,
+    speed_limit: float | None = None,
+) -> Motion:
+    """Simulate ``model`` in ``wind`` for ``duration`` seconds and return its Motion.
+
+    Frames are recorded at exactly ``start + i / frame_rate`` for ``i = 0 .. floor(duration *
+    frame_rate)``. Each frame interval is split into an integer number of equal substeps: with
+    ``dt=None`` the step is ``min(frame interval, integrator.stable_step())`` rounded down so an
+    integer number fits a frame; with a given ``dt`` the step is the largest that is ``<= dt`` and
+    fits a frame an integer number of times.
+
+    The run stops, and a Motion with status DIVERGED is returned (never raised), when after any
+    substep a velocity is not finite or a node moves faster than ``speed_limit`` (runaway energy),
+    or at a frame a position is not finite or a segment is stretched by more than ``stretch_limit``.
+    Such a Motion keeps only the finite frames before the failure, with ``fail_time``,
+    ``fail_node`` and a message saying when, where and what to try.
+
+    Args:
+        model: the SwayModel.
+        wind: a wind (``sway.wind``).
+        integrator: a registered name (``"implicit"``, ``"symplectic-euler"``, ``"verlet"``, ...),
+            an integrator class, or a built integrator for this model.
+        integrator_options: keyword options of the integrator's constructor (name or class only).
+        duration: simulated time [s], >= 0.
+        frame_rate: frames per second [1/s], > 0.
+        dt: the step [s] (> 0), or None for automatic substepping.
+        progress: optional ``progress(frames_done, frames_total)`` called after every frame.
+        start_state: a SwayState to start from (default ``model.rest_state()``).
+        stretch_limit: largest relative segment stretch |l - l0| / l0 tolerated (> 0).
+        speed_limit: largest node speed tolerated [m/s]; default ``max(100, 20 * wind.max_speed())``.
+
+    Returns:
+        The Motion; ``settings`` records the model reading, integrator, step, wind and material.
+
+    Raises:
+        ValueError / TypeError: bad arguments (named in the message).
+    """
+    _check_model(model)
+    if not isinstance(wind, Wind) and not callable(getattr(wind, "velocity", None)):
+        raise TypeError(f"simulate wind must be a wind with velocity(time, position), got {wind!r}")
+    duration = _finite_number("duration", duration)
+    frame_rate = _finite_number("frame_rate", frame_rate, allow_zero=False)
+    if dt is not None:
+        dt = _finite_number("dt", dt, allow_zero=False)
+    stretch_limit = _finite_number("stretch_limit", stretch_limit, allow_zero=False)
+    if speed_limit is None:
+        speed_limit = max(100.0, 20.0 * float(getattr(wind, "max_speed", lambda: 0.0)()))
+    speed_limit = _finite_number("speed_limit", speed_limit, allow_zero=False)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"simulate progress must be callable(frames_done, frames_total), got {progress!r}")
+
+    # the integrator
+    if isinstance(integrator, str):
+        cls = integrator_class(integrator)
+        integ = cls(model, **(integrator_options or {}))
+    elif isinstance(integrator, type):
+        integ = integrator(model, **(integrator_options or {}))
+    elif callable(getattr(integrator, "step", None)):
+        if integrator_options:
+            raise ValueError("simulate integrator_options apply to an integrator name or class, not a built integrator")
+        if getattr(integrator, "model", model) is not model:
+            raise ValueError("simulate integrator was built for another model")
+        integ = integrator
+    else:
+        raise TypeError(f"simulate integrator must be a name, an integrator class or an integrator, got {integrator!r}")
+    integ_name = getattr(integ, "name", type(integ).__name__)
+
+    # the start state
+    n = int(model.node_count)
+    if start_state is None:
+        start_state = model.rest_state()
+    pos0 = np.asarray(start_state.position, dtype=np.float64)
+    vel0 = np.asarray(start_state.velocity, dtype=np.float64)
+    if pos0.shape != (n, 3) or vel0.shape != (n, 3):
+        raise ValueError(f"simulate start_state must hold ({n}, 3) position and velocity, got {pos0.shape}, {vel0.shape}")
+    if not (np.all(np.isfinite(pos0)) and np.all(np.isfinite(vel0))):
+        raise ValueError("simulate start_state holds non-finite values")
+    t_start = float(start_state.time)
+    state_a = _new_state(t_start, pos0, vel0)
+    state_b = _new_state(t_start, pos0, vel0)
+
+    # the step
+    frame_interval = 1.0 / frame_rate
+    frame_total = int(math.floor(duration * frame_rate + 1e-9)) + 1
+    stable = float(integ.stable_step()) if dt is None else math.nan
+    suggested = float(integ.suggested_step()) if dt is None and hasattr(integ, "suggested_step") else stable
+    target = dt if dt is not None else min(frame_interval, stable, suggested)
+    if not target > 0:
+        raise ValueError(f"simulate: the integrator's stable step is {target!r} s; give dt explicitly")
+    substeps = max(1, int(math.ceil(frame_interval / target - 1e-9)))
+    h = frame_interval / substeps
+
+    settings = {
+        "model": _model_settings(model),
+        "integrator": _plain(integ.to_dict() if hasattr(integ, "to_dict") else {"name": integ_name}),
+        "dt": h,
+        "substeps_per_frame": substeps,
+        "stable_step": _plain(stable) if dt is None else None,
+        "suggested_step": _plain(suggested) if dt is None else None,
+        "frame_rate": frame_rate,
+        "duration": duration,
+        "wind": _plain(wind.to_dict()) if hasattr(wind, "to_dict") else str(wind),
+        "wind_description": wind.describe() if hasattr(wind, "describe") else str(wind),
+        "material": _plain(getattr(model, "material", None)),
+    }
+
+    if hasattr(integ, "reset"):
+        integ.reset(state_a)
+    frames = np.empty((frame_total, n, 3))
+    frames[0] = pos0
+    max_stretch = float(model.max_stretch(pos0)) if hasattr(model, "max_stretch") else 0.0
+    if progress is not None:
+        progress(1, frame_total)
+    failure: tuple[float, int, int, str] | None = None
+    done = 1
+    started = _time.perf_counter()
+    for f in range(1, frame_total):
+        for s in range(substeps):
+            integ.step(state_a, state_b, wind, h)
+            state_a, state_b = state_b, state_a
+            v = state_a.velocity
+            vmax = max(float(v.max()), -float(v.min()))
+            if not vmax <= speed_limit:  # also catches NaN
+                speed = np.linalg.norm(v, axis=1)
+                bad = ~np.isfinite(speed)
+                node = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(speed))
+                what = (f"its velocity is not finite" if bad.any()
+                        else f"it moves at {speed[node]:.3g} m/s (speed limit {speed_limit:.3g} m/s)")
+                failure = (float(state_a.time), f, node, what)
+                break
+        if failure is not None:
+            break
+        state_a.time = t_start + f * frame_interval  # keep frame times exact
+        x = state_a.position
+        if not np.all(np.isfinite(x)):
+            node = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+            failure = (float(state_a.time), f, node, "its position is not finite")
+            break
+        stretch = float(model.max_stretch(x)) if hasattr(model, "max_stretch") else float(_segment_stretch(model, x).max())
+        if not stretch <= stretch_limit:
+            seg = _segment_stretch(model, x)
+            node = int(np.argmax(seg))
+            failure = (float(state_a.time), f, node,
+                       f"the segment ending at it is stretched by {100 * seg[node]:.3g} % (limit {100 * stretch_limit:.3g} %)")
+            break
+        max_stretch = max(max_stretch, stretch)
+        frames[f] = x
+        done = f + 1
+        if progress is not None:
+            progress(done, frame_total)
+    settings["wall_time"] = _time.perf_counter() - started
+
+    frame_time = t_start + np.arange(done) * frame_interval
+    if failure is None:
+        return Motion(node_tree=model.node_tree, frame_time=frame_time, frame_position=frames[:done],
+                      frame_rate=frame_rate, status=SwayStatus.OK, max_stretch=max_stretch, settings=settings)
+    fail_time, fail_frame, fail_node, what = failure
+    message = (f"simulation diverged at t = {fail_time:.6g} s (while computing frame {fail_frame}) at node "
+               f"{fail_node}: {what}. Try: {_advice(model, integ, h)}")
+    return Motion(node_tree=model.node_tree, frame_time=frame_time, frame_position=frames[:done],
+                  frame_rate=frame_rate, status=SwayStatus.DIVERGED, message=message, fail_time=fail_time,
+                  fail_node=fail_node, max_stretch=max_stretch, settings=settings)
+
+
+def _advice(model: Any, integ: Any, h: float) -> str:
+    tips = []
+    if getattr(integ, "explicit", True):
+        try:
+            limit = float(integ.stable_step())
+            tips.append(f"a smaller step dt (this run used {h:.3g} s; the estimated stable step is {limit:.3g} s)")
+        except Exception:  # the estimate is advice only; never let it hide the failure
+            tips.append(f"a smaller step dt (this run used {h:.3g} s)")
+        tips.append("the implicit integrator (integrator='implicit')")
+    else:
+        tips.append(f"a smaller step dt (this run used {h:.3g} s) or more Newton iterations "
+                    f"(integrator_options={{'newton_iterations': 4}})")
+    reading = getattr(model, "reading", None)
+    if reading is not None and str(getattr(reading, "value", reading)).lower() == "literal":
+        tips.append("the balanced model reading (the literal reading is unstable at rest)")
+    tips.append("a stiffer material or an inextensible/softened axial setting if segments stretch")
+    return "; ".join(tips) + "."
