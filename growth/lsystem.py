@@ -21,6 +21,7 @@ Rewriting (``derive``) never touches geometry; the turtle (``growth.turtle``) re
 from __future__ import annotations
 
 import bisect
+import gc
 import math
 import re
 from dataclasses import dataclass, field
@@ -126,6 +127,30 @@ class Production:
     column: int
     text: str
     key: str = field(default="", repr=False)
+    ops: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # Flat emit program of the successor: (0, run of finished modules) | (1, sym, f0) |
+        # (2, sym, f0, f1) | (3, sym, fns); the f's are the expressions' evaluators.
+        ops = []
+        run: list[Module] = []
+        for item in self.successor:
+            if item.constant is not None:
+                run.append(item.constant)
+                continue
+            if run:
+                ops.append((0, tuple(run)))
+                run = []
+            fns = tuple(e.evaluate for e in item.params)
+            if len(fns) == 1:
+                ops.append((1, item.symbol, fns[0]))
+            elif len(fns) == 2:
+                ops.append((2, item.symbol, fns[0], fns[1]))
+            else:
+                ops.append((3, item.symbol, fns))
+        if run:
+            ops.append((0, tuple(run)))
+        object.__setattr__(self, "ops", tuple(ops))
 
     @property
     def is_context_sensitive(self) -> bool:
@@ -167,6 +192,9 @@ class _Table:
 
     index: dict[str, tuple[_Group, ...]]
     contextual: bool
+    # symbol -> (arity, ops, group) where the symbol's only rule is context-free, unconditional and
+    # deterministic: the fast path of the rewriter.
+    simple: dict = field(default_factory=dict)
 
     @classmethod
     def build(cls, productions: tuple[Production, ...], source: str) -> "_Table":
@@ -216,7 +244,13 @@ class _Table:
         index: dict[str, list[_Group]] = {}
         for g in order:
             index.setdefault(g.symbol, []).append(g)
-        return cls({s: tuple(v) for s, v in index.items()}, any(g.contextual for g in order))
+        simple = {}
+        for sym, groups_of in index.items():
+            if len(groups_of) == 1:
+                g = groups_of[0]
+                if not g.contextual and g.condition is None and len(g.alternatives) == 1:
+                    simple[sym] = (g.arity, g.alternatives[0].ops, g)
+        return cls({s: tuple(v) for s, v in index.items()}, any(g.contextual for g in order), simple)
 
 
 @dataclass(eq=False)
@@ -386,18 +420,16 @@ def _bind_context(g: _Group, word, i: int, match: list[int], ignore: frozenset) 
 
 def _emit(p: Production, env: tuple, out: list) -> None:
     append = out.append
-    for item in p.successor:
-        c = item.constant
-        if c is not None:
-            append(c)
-            continue
-        fns = item.params
-        if len(fns) == 1:
-            append(_NEW_MODULE(Module, (item.symbol, (fns[0].evaluate(env),))))
-        elif len(fns) == 2:
-            append(_NEW_MODULE(Module, (item.symbol, (fns[0].evaluate(env), fns[1].evaluate(env)))))
+    for op in p.ops:
+        kind = op[0]
+        if kind == 0:
+            out.extend(op[1])
+        elif kind == 1:
+            append(_NEW_MODULE(Module, (op[1], (op[2](env),))))
+        elif kind == 2:
+            append(_NEW_MODULE(Module, (op[1], (op[2](env), op[3](env)))))
         else:
-            append(_NEW_MODULE(Module, (item.symbol, tuple([f.evaluate(env) for f in fns]))))
+            append(_NEW_MODULE(Module, (op[1], tuple([f(env) for f in op[2]]))))
 
 
 def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: int, what: str):
@@ -411,14 +443,52 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
     ignore = ls.ignore
     rs = ls.random_source
     match = _bracket_match(word) if table.contextual else None
+    simple_get = table.simple.get
     out: list = []
     append = out.append
+    extend = out.extend
+    new = _NEW_MODULE
+    module = Module
     g = None
     applied = None
     i = 0
     try:
         for i, m in enumerate(word):
-            groups = get(m[0])
+            sym = m[0]
+            fast = simple_get(sym)
+            if fast is not None:
+                params = m[1]
+                if fast[0] != len(params):
+                    append(m)
+                    continue
+                g = applied = fast[2]
+                env = params
+                # inlined _emit (the hot loop)
+                for op in fast[1]:
+                    kind = op[0]
+                    if kind == 0:
+                        extend(op[1])
+                    elif kind == 1:
+                        append(new(module, (op[1], (op[2](env),))))
+                    elif kind == 2:
+                        append(new(module, (op[1], (op[2](env), op[3](env)))))
+                    else:
+                        append(new(module, (op[1], tuple([f(env) for f in op[2]]))))
+                if len(out) > max_modules:
+                    p = g.alternatives[0]
+                    raise GrowthLimitError(
+                        f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
+                        f"over the limit max_modules={max_modules} (last rule applied: line {p.line}); "
+                        f"lower the derivation length or raise max_modules",
+                        step=step,
+                        module_count=len(out),
+                        limit=max_modules,
+                        source=ls.source,
+                        line=p.line,
+                        column=p.column,
+                    )
+                continue
+            groups = get(sym)
             if groups is None:
                 append(m)
                 continue
@@ -559,6 +629,18 @@ def derive(
     if isinstance(max_modules, bool) or not isinstance(max_modules, (int, np.integer)) or max_modules < 1:
         raise ValueError(f"max_modules must be an int >= 1, got {max_modules!r}")
     lsystem.random_source.reset(_as_generator(rng, lsystem.seed))
+    # The word is millions of small tuples that can hold no reference cycles: pausing the cyclic
+    # collector while it is built avoids repeated full scans of it (about 1.5x faster).
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _derive(lsystem, int(steps), max_modules)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def _derive(lsystem: LSystem, steps: int, max_modules: int) -> list[Module]:
     prod = lsystem._production_table
     decomp = lsystem._decomposition_table
     word = list(lsystem.axiom)
@@ -574,7 +656,7 @@ def derive(
         word = _rewrite_recursive(lsystem, decomp, word, step=0, max_modules=max_modules, what="decomposition")
     if lsystem._has_cut:
         word = _apply_cut(word)
-    for step in range(1, int(steps) + 1):
+    for step in range(1, steps + 1):
         if prod.index:
             word, _applied = _rewrite_step(lsystem, prod, word, step=step, max_modules=max_modules, what="production")
         if decomp.index:
