@@ -1,3 +1,4 @@
 """export: NodeTree + Motion to time-sampled USD (UsdSkel, skinned mesh, BasisCurves) and static meshes."""
 
-__all__: list[str] = []
+# Submodules are imported by name (``export.usd`` needs usd-core; ``export.mesh`` only trimesh).
+__all__: list[str] = ["usd", "mesh", "skinning", "tube"]
