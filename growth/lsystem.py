@@ -309,7 +309,8 @@ class LSystem:
     @property
     def is_stochastic(self) -> bool:
         """True if some rule has probabilistic alternatives or uses ``ran``/``nran``."""
-        return any(p.probability is not None for p in self.productions + self.decomposition + self.homomorphism)
+        rules = self.productions + self.decomposition + self.homomorphism
+        return self.random_source.used or any(p.probability is not None for p in rules)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -1118,7 +1119,7 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
         if arrow >= 0:
             rules[section].append((raw, lineno, arrow, arrow_len))
             continue
-        if dm:
+        if dm and len(key) > 1:
             raise RuleError(
                 f"unknown directive {dm.group(1).strip()!r}; known: {', '.join(sorted(_DIRECTIVES))}",
                 source=source,
@@ -1126,7 +1127,8 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
                 column=indent + 1,
             )
         raise RuleError(
-            "expected a rule 'predecessor -> successor', a 'key: value' directive or '#define NAME value'",
+            "expected a rule 'predecessor -> successor' (no '->' found), a 'key: value' directive "
+            "or '#define NAME value'",
             source=source,
             line=lineno,
             column=indent + 1,

@@ -29,9 +29,10 @@ class RandomSource:
     before rewriting, so a seed reproduces every random value.
     """
 
-    __slots__ = ("_rng", "_block", "_next")
+    __slots__ = ("_rng", "_block", "_next", "used")
 
     def __init__(self) -> None:
+        self.used = False  # set when an expression calling ran/nran is compiled against this source
         self._rng = None
         self._block: list[float] = []
         self._next = 0
@@ -132,12 +133,13 @@ _BINARY = {
     "*": operator.mul,
     "/": operator.truediv,
     "^": _power,
-    "<": operator.lt,
-    "<=": operator.le,
-    ">": operator.gt,
-    ">=": operator.ge,
-    "==": operator.eq,
-    "!=": operator.ne,
+    # Comparisons and logic give 1.0 / 0.0 so that every value in a word is a float.
+    "<": lambda a, b: 1.0 if a < b else 0.0,
+    "<=": lambda a, b: 1.0 if a <= b else 0.0,
+    ">": lambda a, b: 1.0 if a > b else 0.0,
+    ">=": lambda a, b: 1.0 if a >= b else 0.0,
+    "==": lambda a, b: 1.0 if a == b else 0.0,
+    "!=": lambda a, b: 1.0 if a != b else 0.0,
 }
 
 _TWO_CHAR = {"<=", ">=", "==", "!=", "&&", "||", "**"}
@@ -280,10 +282,10 @@ class _Parser:
             self.take()
             right = self.parse_and()
             if left.const and right.const:
-                left = _constant(bool(left.value) or bool(right.value))
+                left = _constant(1.0 if (left.value or right.value) else 0.0)
             else:
                 a, b = left.fn, right.fn
-                left = _Node(lambda env: bool(a(env)) or bool(b(env)))
+                left = _Node(lambda env: 1.0 if (a(env) or b(env)) else 0.0)
         return left
 
     def parse_and(self) -> _Node:
@@ -292,10 +294,10 @@ class _Parser:
             self.take()
             right = self.parse_not()
             if left.const and right.const:
-                left = _constant(bool(left.value) and bool(right.value))
+                left = _constant(1.0 if (left.value and right.value) else 0.0)
             else:
                 a, b = left.fn, right.fn
-                left = _Node(lambda env: bool(a(env)) and bool(b(env)))
+                left = _Node(lambda env: 1.0 if (a(env) and b(env)) else 0.0)
         return left
 
     def parse_not(self) -> _Node:
@@ -303,9 +305,9 @@ class _Parser:
             self.take()
             inner = self.parse_not()
             if inner.const:
-                return _constant(not inner.value)
+                return _constant(0.0 if inner.value else 1.0)
             f = inner.fn
-            return _Node(lambda env: not f(env))
+            return _Node(lambda env: 0.0 if f(env) else 1.0)
         return self.parse_comparison()
 
     def parse_comparison(self) -> _Node:
@@ -399,6 +401,7 @@ class _Parser:
             if self.random_source is None:
                 raise ExpressionError(f"random function {name}() is not allowed here", name_tok.offset)
             src = self.random_source
+            src.used = True
             if name == "ran":
                 f = args[0].fn
                 return _Node(lambda env: src.random() * f(env))

@@ -118,6 +118,20 @@ def test_stochastic_same_seed_same_word():
     assert len(others) > 1  # different seeds give different plants
 
 
+def test_is_stochastic():
+    assert parse_rules(STOCHASTIC).is_stochastic
+    assert parse_rules("axiom: A(1)\nA(x) -> A(x+ran(1))").is_stochastic
+    assert not parse_rules("axiom: A(1)\nA(x) -> A(x+1)").is_stochastic
+
+
+def test_random_functions_reproducible_from_seed():
+    ls = parse_rules("seed: 4\naxiom: A(0)\nA(x) -> A(x+ran(1))B(nran(0, 1))")
+    a = derive(ls, steps=6)
+    assert a == derive(ls, steps=6)
+    assert a != derive(ls, steps=6, rng=5)
+    assert all(type(p) is float for m in a for p in m.params)
+
+
 def test_stochastic_frequencies_match_probabilities():
     ls = parse_rules(STOCHASTIC)
     big = dataclasses.replace(ls, axiom=[Module("A")] * 30000)

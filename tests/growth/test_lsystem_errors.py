@@ -48,6 +48,7 @@ def error_of(text, source="bad.rules"):
         ("angle: 20", "missing 'axiom:'", 0, 0),
         ("axiom: A\nA B -> C", "exactly one module", 2, 3),
         ("axiom: A\nF", "expected a rule", 2, 1),
+        ("axiom: A(1)\nA : x > 1", "no '->' found", 2, 1),
         ("axiom: A\nA[B] < C -> D", "not allowed in a left context", 2, 2),
         ("axiom: A(1)\nA(2) -> B", "must be a name", 2, 3),
         ("axiom: A(1,2)\nA(x,x) -> B", "bound twice", 2, 5),

@@ -25,11 +25,11 @@ def value(text, **kw):
         ("1e-3 * 1000", 1.0),
         (".5 + .25", 0.75),
         ("--3", 3),
-        ("3 > 2 and 2 > 1", True),
-        ("3 > 2 and not 2 > 1", False),
-        ("0 or 1 < 0", False),
-        ("1 == 1 && 2 != 3", True),
-        ("1 <= 1 || 0", True),
+        ("3 > 2 and 2 > 1", 1.0),
+        ("3 > 2 and not 2 > 1", 0.0),
+        ("0 or 1 < 0", 0.0),
+        ("1 == 1 && 2 != 3", 1.0),
+        ("1 <= 1 || 0", 1.0),
         ("sqrt(16) + abs(-2)", 6),
         ("sin(30)", 0.5),  # degrees
         ("cos(60)", 0.5),
@@ -44,6 +44,13 @@ def value(text, **kw):
 )
 def test_values(text, expected):
     assert value(text) == pytest.approx(expected)
+
+
+def test_logic_gives_floats():
+    e = compile_expression("x > 1", names={"x": 0})
+    assert type(e.evaluate((2.0,))) is float and e.evaluate((2.0,)) == 1.0
+    assert type(e.evaluate((0.0,))) is float and e.evaluate((0.0,)) == 0.0
+    assert type(value("not 0")) is float
 
 
 def test_parameters_and_constants():
