@@ -312,3 +312,97 @@ def test_load_rules(tmp_path):
     with pytest.raises(RuleError) as info:
         load_rules(bad)
     assert info.value.source == str(bad)
+
+
+# ------------------------------------------------------------------------------------------------
+# Oracles: the context matcher against a tree walk; the fast path against the general path
+
+
+def tree_neighbours(word, ignore):
+    """Reference: build the branching tree, then read contexts as tree neighbours (ABOP §1.8).
+
+    The left neighbour is the parent on the path to the root; the right neighbour is the next
+    module along the same axis. Ignored modules are passed over in both directions.
+    """
+    parent = [-1] * len(word)
+    axis_next = [-1] * len(word)
+    last, stack = -1, []
+    opened = False  # the next module starts a lateral branch
+    for i, m in enumerate(word):
+        if m.symbol == "[":
+            stack.append((last, opened))
+            opened = True
+        elif m.symbol == "]":
+            last, opened = stack.pop()
+        else:
+            parent[i] = last
+            if last >= 0 and not opened:
+                axis_next[last] = i
+            last, opened = i, False
+
+    def walk(i, step):
+        j = step[i]
+        while j >= 0 and word[j].symbol in ignore:
+            j = step[j]
+        return j
+
+    left = [walk(i, parent) if word[i].symbol not in "[]" else -1 for i in range(len(word))]
+    right = [walk(i, axis_next) if word[i].symbol not in "[]" else -1 for i in range(len(word))]
+    return left, right
+
+
+def random_word(rng, length):
+    out, depth = [], 0
+    for _ in range(length):
+        r = rng.random()
+        if r < 0.15:
+            out.append("[")
+            depth += 1
+        elif r < 0.3 and depth:
+            out.append("]")
+            depth -= 1
+        else:
+            out.append("ab+-"[rng.integers(4)])
+    return "".join(out) + "]" * depth
+
+
+@pytest.mark.parametrize("ignore", ["", "+-"])
+def test_context_matching_agrees_with_tree_oracle(ignore):
+    rules = f"ignore: {ignore}\naxiom: a\na < b -> L\nb > a -> R\na < a > b -> M\n" if ignore else (
+        "axiom: a\na < b -> L\nb > a -> R\na < a > b -> M\n"
+    )
+    rng = np.random.default_rng(2024)
+    ls = parse_rules(rules)
+    fired = {"L": 0, "R": 0, "M": 0}
+    for _ in range(150):
+        text = random_word(rng, int(rng.integers(1, 40)))
+        word = parse_word(text)
+        left, right = tree_neighbours(word, set(ignore))
+        expected = []
+        for i, m in enumerate(word):
+            sym = lambda j: word[j].symbol if j >= 0 else None  # noqa: E731
+            if m.symbol == "b" and sym(left[i]) == "a":
+                expected.append("L")
+            elif m.symbol == "b" and sym(right[i]) == "a":
+                expected.append("R")
+            elif m.symbol == "a" and sym(left[i]) == "a" and sym(right[i]) == "b":
+                expected.append("M")
+            else:
+                expected.append(m.symbol)
+        got = format_word(derive(dataclasses.replace(ls, axiom=word), steps=1))
+        assert got == "".join(expected), text
+        for k in fired:
+            fired[k] += expected.count(k)
+    assert min(fired.values()) >= 10, fired  # the sample exercises every rule
+
+
+def test_fast_path_equals_general_path():
+    from growth.presets import load_preset
+
+    for name in ("honda_2_6a", "abop_1_24f"):
+        ls = load_preset(name)
+        fast = derive(ls, steps=6)
+        assert ls._production_table.simple  # these presets do use the fast path
+        slow_ls = dataclasses.replace(ls)
+        slow_ls._production_table = dataclasses.replace(slow_ls._production_table, simple={})
+        assert derive(slow_ls, steps=6) == fast
