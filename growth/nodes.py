@@ -421,13 +421,14 @@ class _SkeletonGraph:
 
 
 def _interval(pos: np.ndarray, arc: np.ndarray, i: int, j: int, seg_max: float, dev_max: float, tiny: float):
-    """Violation and split point of the chain interval [i, j] (None if it has no interior point).
+    """Violation and remedy of the chain interval [i, j]; None if it has no interior point.
 
-    The violation is ``max(arc / max_segment_length, deviation / max_chord_deviation)``. An interval
-    that deviates too far is split at its farthest point from the chord (a point that does not
-    depend on the tolerances); one that is only too long is split where its ``m = ceil(arc /
-    max_segment_length)`` equal pieces would meet nearest the middle, so a straight run gets
-    ``m`` node segments, not the next power of two.
+    Returns ``(violation, cuts)``: the violation is ``max(arc / max_segment_length, deviation /
+    max_chord_deviation)``; ``cuts`` are the chain indices to make nodes of. An interval that
+    deviates too far is cut once at its farthest point from the chord (a point that does not depend
+    on the tolerances, so loosening them only removes cuts). One that is only too long is cut into
+    ``m = ceil(arc / max_segment_length)`` nearly equal pieces at once (so a straight run gets ``m``
+    node segments, not the next power of two).
     """
     if j - i < 2:
         return None
@@ -449,12 +450,11 @@ def _interval(pos: np.ndarray, arc: np.ndarray, i: int, j: int, seg_max: float, 
     if dev_ratio > 1.0 + 1e-9:
         # the farthest point from the chord; the small balance term picks the middle of straight runs
         balance = np.minimum(s - arc[i], arc[j] - s)
-        k = i + 1 + int(np.argmax(dev + 0.02 * balance))
-    else:
-        m = max(2, math.ceil(len_ratio - 1e-9))
-        target = arc[i] + length * (m // 2) / m
-        k = i + 1 + int(np.argmin(np.abs(s - target)))
-    return max(dev_ratio, len_ratio), k
+        return dev_ratio, [i + 1 + int(np.argmax(dev + 0.02 * balance))]
+    m = max(2, math.ceil(len_ratio - 1e-9))
+    targets = arc[i] + length * np.arange(1, m) / m
+    cuts = np.unique(i + 1 + np.abs(s[None, :] - targets[:, None]).argmin(axis=1))
+    return max(dev_ratio, len_ratio), cuts.tolist()
 
 
 def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) -> NodeTree:
@@ -465,9 +465,12 @@ def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) 
     get no nodes: their points ride on the node segment they grow from, their wood volume and
     silhouette go to ``node_rider_volume`` / ``node_rider_area`` and all leaves to
     ``node_leaf_area`` of the node whose segment carries them. Between these nodes each chain of
-    skeleton points is split recursively (worst violation first) until every node segment spans at
-    most ``max_segment_length`` of arc and no skeleton point lies farther than
-    ``max_chord_deviation`` from it, or the node budget is spent.
+    skeleton points is cut (worst violation first) until every node segment spans at most
+    ``max_segment_length`` of arc (unless a single skeleton segment is longer) and no skeleton point
+    lies farther than ``max_chord_deviation`` from it, or the node budget is spent. Loosening
+    ``max_chord_deviation`` never adds nodes (deviation cuts sit at tolerance-independent points);
+    loosening ``max_segment_length`` almost never does, but on very wiggly branches a different
+    set of length cuts can occasionally need a few more deviation cuts.
 
     Args:
         skeleton: the fine skeleton (e.g. from ``growth.turtle.interpret``).
@@ -553,14 +556,19 @@ def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) 
             heapq.heappush(heap, (-r[0], seq, c, 0, len(chain) - 1, r[1]))
             seq += 1
     while heap:
-        neg_v, _s, c, i, j, k = heap[0]
+        neg_v, _s, c, i, j, cuts = heap[0]
         if -neg_v <= 1.0 + 1e-9 or (budget is not None and count >= budget):
             break
         heapq.heappop(heap)
+        if budget is not None and count + len(cuts) > budget:
+            # spend what is left on nearly equal pieces
+            keep = budget - count
+            cuts = [cuts[round((q + 1) * (len(cuts) + 1) / (keep + 1)) - 1] for q in range(keep)]
         idx, cp, arc = chain_data[c]
-        is_node[idx[k]] = True
-        count += 1
-        for a, b in ((i, k), (k, j)):
+        is_node[idx[cuts]] = True
+        count += len(cuts)
+        ends = [i, *cuts, j]
+        for a, b in zip(ends[:-1], ends[1:]):
             r = _interval(cp, arc, a, b, seg_max, dev_max, tiny)
             if r is not None:
                 heapq.heappush(heap, (-r[0], seq, c, a, b, r[1]))
