@@ -206,12 +206,48 @@ def _tokenize(text: str) -> list[_Token]:
 class _Node:
     """A compiled sub-expression: an evaluator, plus its value when it is a constant."""
 
-    __slots__ = ("fn", "const", "value")
+    __slots__ = ("fn", "const", "value", "var")
 
-    def __init__(self, fn: Evaluator, const: bool = False, value: float = 0.0) -> None:
+    def __init__(self, fn: Evaluator, const: bool = False, value: float = 0.0, var: int = -1) -> None:
         self.fn = fn
         self.const = const
         self.value = value
+        self.var = var  # index of the parameter when the node is a bare parameter, else -1
+
+
+# Specialised closures for the four arithmetic operators: one Python frame per operation instead of
+# a frame plus operator calls (the successor parameters of most rules are `l*r` or `x+1`).
+# Keys: (operator, shape) with shape "vc" parameter-constant, "cv", "vv", "fc", "cf", "ff".
+def _arith_factories():
+    f = {}
+    f["+", "vc"] = lambda i, c: lambda env: env[i] + c
+    f["-", "vc"] = lambda i, c: lambda env: env[i] - c
+    f["*", "vc"] = lambda i, c: lambda env: env[i] * c
+    f["/", "vc"] = lambda i, c: lambda env: env[i] / c
+    f["+", "cv"] = lambda c, i: lambda env: c + env[i]
+    f["-", "cv"] = lambda c, i: lambda env: c - env[i]
+    f["*", "cv"] = lambda c, i: lambda env: c * env[i]
+    f["/", "cv"] = lambda c, i: lambda env: c / env[i]
+    f["+", "vv"] = lambda i, j: lambda env: env[i] + env[j]
+    f["-", "vv"] = lambda i, j: lambda env: env[i] - env[j]
+    f["*", "vv"] = lambda i, j: lambda env: env[i] * env[j]
+    f["/", "vv"] = lambda i, j: lambda env: env[i] / env[j]
+    f["+", "fc"] = lambda a, c: lambda env: a(env) + c
+    f["-", "fc"] = lambda a, c: lambda env: a(env) - c
+    f["*", "fc"] = lambda a, c: lambda env: a(env) * c
+    f["/", "fc"] = lambda a, c: lambda env: a(env) / c
+    f["+", "cf"] = lambda c, b: lambda env: c + b(env)
+    f["-", "cf"] = lambda c, b: lambda env: c - b(env)
+    f["*", "cf"] = lambda c, b: lambda env: c * b(env)
+    f["/", "cf"] = lambda c, b: lambda env: c / b(env)
+    f["+", "ff"] = lambda a, b: lambda env: a(env) + b(env)
+    f["-", "ff"] = lambda a, b: lambda env: a(env) - b(env)
+    f["*", "ff"] = lambda a, b: lambda env: a(env) * b(env)
+    f["/", "ff"] = lambda a, b: lambda env: a(env) / b(env)
+    return f
+
+
+_ARITH = _arith_factories()
 
 
 def _constant(value) -> _Node:
@@ -260,6 +296,18 @@ class _Parser:
         a, b = left.fn, right.fn
         if right.const and op_text == "/" and right.value == 0:
             raise ExpressionError("division by zero", offset)
+        if op_text in "+-*/":
+            if right.const:
+                if left.var >= 0:
+                    return _Node(_ARITH[op_text, "vc"](left.var, right.value))
+                return _Node(_ARITH[op_text, "fc"](a, right.value))
+            if left.const:
+                if right.var >= 0:
+                    return _Node(_ARITH[op_text, "cv"](left.value, right.var))
+                return _Node(_ARITH[op_text, "cf"](left.value, b))
+            if left.var >= 0 and right.var >= 0:
+                return _Node(_ARITH[op_text, "vv"](left.var, right.var))
+            return _Node(_ARITH[op_text, "ff"](a, b))
         if right.const:
             bv = right.value
             return _Node(lambda env: op(a(env), bv))
@@ -371,7 +419,7 @@ class _Parser:
                 return self.parse_call(tok)
             if tok.text in self.names:
                 index = self.names[tok.text]
-                return _Node(operator.itemgetter(index))
+                return _Node(operator.itemgetter(index), var=index)
             if tok.text in self.constants:
                 return _constant(self.constants[tok.text])
             if tok.text in FUNCTIONS or tok.text in RANDOM_FUNCTIONS:

@@ -46,6 +46,31 @@ def test_values(text, expected):
     assert value(text) == pytest.approx(expected)
 
 
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        # every operand shape of the specialised arithmetic: parameter/constant/sub-expression
+        ("x - 1", lambda x, y: x - 1),
+        ("1 - x", lambda x, y: 1 - x),
+        ("x - y", lambda x, y: x - y),
+        ("x / 4", lambda x, y: x / 4),
+        ("4 / y", lambda x, y: 4 / y),
+        ("x / y", lambda x, y: x / y),
+        ("2 * x - y / 4", lambda x, y: 2 * x - y / 4),
+        ("(x + 1) / (y - 1)", lambda x, y: (x + 1) / (y - 1)),
+        ("3 - (x * y)", lambda x, y: 3 - x * y),
+        ("(x * y) + 3", lambda x, y: x * y + 3),
+        ("x * y * x", lambda x, y: x * y * x),
+        ("x ^ 2 + y", lambda x, y: x**2 + y),
+        ("-x + y", lambda x, y: -x + y),
+    ],
+)
+def test_parameter_arithmetic(text, expected):
+    e = compile_expression(text, names={"x": 0, "y": 1})
+    for x, y in ((3.0, 5.0), (-1.5, 2.25), (0.0, 7.0)):
+        assert e.evaluate((x, y)) == pytest.approx(expected(x, y))
+
+
 def test_logic_gives_floats():
     e = compile_expression("x > 1", names={"x": 0})
     assert type(e.evaluate((2.0,))) is float and e.evaluate((2.0,)) == 1.0
