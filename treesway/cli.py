@@ -339,6 +339,8 @@ def _grow_line(g) -> str:
 def _motion_line(motion, seconds: float, settings: BakeSettings) -> str:
     s = motion.settings or {}
     integrator = s.get("integrator", settings.integrator)
+    if isinstance(integrator, dict):
+        integrator = integrator.get("name", settings.integrator)
     return (f"simulated {motion.frame_time[-1]:.2f} s at {motion.frame_rate:g} fps ({motion.frame_count} frames) "
             f"with {integrator} in {settings.wind} wind; largest stretch {motion.max_stretch:.2e} ({seconds:.2f} s)")
 

@@ -144,9 +144,9 @@ class BakeSettings:
                 continue
             key = f.name.replace("_", "-")
             if f.name == "wind":
-                out["wind"] = {"kind": value, **dict(sorted(self.wind_options.items()))}
+                out["wind"] = {"kind": value, **{_kebab(k): v for k, v in sorted(self.wind_options.items())}}
             elif isinstance(value, dict):
-                out[key] = dict(sorted(value.items()))
+                out[key] = {_kebab(k): v for k, v in sorted(value.items())}
             else:
                 out[key] = value
         return out

@@ -274,6 +274,8 @@ def simulate_tree(
     from sway.integrate import simulate
     from sway.model import ModelReading, build_model
 
+    _register_optional_integrators()
+
     if not isinstance(tree, NodeTree):
         raise TypeError(f"tree must be a growth.nodes.NodeTree, got {type(tree).__name__}")
     for name, value in (("duration", duration), ("frame_rate", frame_rate)):
@@ -293,6 +295,15 @@ def simulate_tree(
                     dt=dt, progress=progress)
 
 
+def _register_optional_integrators() -> None:
+    """Import integrators that register themselves by name (``sway.modal`` adds ``"modal"``)."""
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec("sway.modal") is not None:
+        importlib.import_module("sway.modal")
+
+
 def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None) -> dict:
     """Layer metadata of a baked file: the toolkit version and every setting (plain data)."""
     meta = {
@@ -304,6 +315,27 @@ def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None) -> dict
     return meta
 
 
+def _check_output_folders(settings: BakeSettings) -> None:
+    """Fail before the (long) run when a file could not be written afterwards."""
+    for what, path in (("output", settings.output), ("preview", settings.preview), ("gif", settings.gif)):
+        if not path:
+            continue
+        p = Path(path)
+        folder = p.parent if str(p.parent) else Path(".")
+        if not folder.is_dir():
+            raise FileNotFoundError(f"cannot write {what} {str(p)!r}: folder {str(folder)!r} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise PermissionError(f"cannot write {what} {str(p)!r}: folder {str(folder)!r} is not writable")
+    suffix = Path(settings.output).suffix.lower()
+    if suffix not in (".usda", ".usdc", ".usdz"):
+        raise ValueError(f"unknown USD suffix {Path(settings.output).suffix!r} of output {settings.output!r}; "
+                         "valid: .usda, .usdc, .usdz")
+    if settings.preview and Path(settings.preview).suffix.lower() != ".png":
+        raise ValueError(f"unknown preview suffix of {settings.preview!r}: the preview is a .png")
+    if settings.gif and Path(settings.gif).suffix.lower() != ".gif":
+        raise ValueError(f"unknown animation suffix of {settings.gif!r}: give a .gif")
+
+
 def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -> BakeResult:
     """Run the whole pipeline for one :class:`BakeSettings`: grow, simulate, write USD and pictures.
 
@@ -311,6 +343,7 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -
     """
     from export.usd import UpAxis, write_usd
 
+    _check_output_folders(settings)
     seconds: dict = {}
     grow = grow_tree_report(settings.tree, placement=settings.placement or None, steps=settings.steps,
                             seed=settings.seed)

@@ -28,6 +28,7 @@ _GHOST = "#c9c9c9"
 _GROUND = "#7a8b5a"
 _MIN_LINE_WIDTH = 0.35  # [pt]; twigs thinner than this would vanish from the picture
 _MAX_GIF_FRAMES = 120
+_MAX_TIP_SCALE = 1000.0  # beyond this a magnified path shows round-off, not sway
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ def _auto_tip_scale(span: float, max_tip: float) -> float:
     """Magnification that makes the largest tip path about a quarter of the tree's width (1, 2, 5 steps)."""
     if max_tip <= 0:
         return 1.0
-    raw = 0.25 * span / max_tip
+    raw = min(0.25 * span / max_tip, _MAX_TIP_SCALE)
     if raw <= 1.0:
         return 1.0
     exp = np.floor(np.log10(raw))
@@ -307,7 +308,7 @@ def render_preview(
             ha="center", va="top", fontsize=10, color="#333333", zorder=5,
         )
     # The ground hides the round cap of the trunk's base.
-    ax.fill_between([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], ground_y, z_lo - 0.06 * height,
+    ax.fill_between([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], ground_y, y_lo - 10.0 * height,
                     color="white", zorder=3, lw=0)
     ax.plot([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], [ground_y, ground_y], color=_GROUND, lw=2.0, zorder=4)
     ax.annotate("", xy=(h_lo + strip_w, z_hi + 0.03 * height), xytext=(h_lo, z_hi + 0.03 * height),
@@ -432,7 +433,7 @@ def render_gif(
     ax.set_ylim(z_lo - pad, z_hi + pad)
     ax.set_aspect("equal", adjustable="box")
     ax.axis("off")
-    ax.fill_between([-1e3, 1e3], 0.0, z_lo - 2 * pad, color="white", zorder=3, lw=0)
+    ax.fill_between([-1e3, 1e3], 0.0, z_lo - 10.0 * height, color="white", zorder=3, lw=0)
     ax.plot([-1e3, 1e3], [0, 0], color=_GROUND, lw=2.0, zorder=4)
     ghost_segs, ghost_r = _segments(tree, tree.skeleton.point_position, side)
     ghost = LineCollection(ghost_segs, colors=_GHOST, capstyle="round", zorder=1)
