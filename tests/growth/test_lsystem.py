@@ -263,6 +263,13 @@ def test_cut_removes_the_rest_of_the_branch():
     assert word_text(ls, 2) == "F[+F[+A]]"
 
 
+def test_cut_sheds_old_branches_docs_example():
+    ls = parse_rules("axiom: A\nA -> I[+K(0)B]A\nK(t) : t >= 3 -> %\nK(t) -> K(t+1)\nB -> FB\n"
+                     "decomposition:\nI -> F F F")
+    assert word_text(ls, 5) == "FFF[+]FFF[+K(3)FFFB]FFF[+K(2)FFB]FFF[+K(1)FB]FFF[+K(0)B]A"
+    assert all(m.symbol != "%" for m in derive(ls, steps=8))
+
+
 def test_growth_limit_raised_while_building():
     ls = parse_rules("axiom: F\nF -> FF", source="grow.rules")
     assert len(derive(ls, steps=10, max_modules=1024)) == 1024
