@@ -413,3 +413,15 @@ def test_fast_path_equals_general_path():
         slow_ls = dataclasses.replace(ls)
         slow_ls._production_table = dataclasses.replace(slow_ls._production_table, simple={})
         assert derive(slow_ls, steps=6) == fast
+
+
+def test_rule_examples_in_docs_parse_and_derive():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "rules.md").read_text(encoding="utf-8")
+    blocks = text.split("```")[1::2]
+    rule_blocks = [b for b in blocks if "axiom:" in b and "import" not in b]
+    assert len(rule_blocks) >= 4
+    for block in rule_blocks:
+        ls = parse_rules(block.strip("\n"), source="docs/rules.md")
+        assert derive(ls, steps=3)
