@@ -1116,6 +1116,9 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
         if arrow < 0:
             arrow = raw.find("->")
             arrow_len = 2
+        if arrow < 0:
+            arrow = raw.find("\u2192")  # the book's arrow
+            arrow_len = 1
         if arrow >= 0:
             rules[section].append((raw, lineno, arrow, arrow_len))
             continue

@@ -71,6 +71,13 @@ def test_parametric_conditions_first_match_and_star():
     assert word_text(ls, 3) == "C(20)BBBBBB"
 
 
+def test_arrows():
+    for arrow in ("->", "-->", "\u2192"):
+        assert word_text(parse_rules(f"axiom: F\nF {arrow} F+F"), 1) == "F+F"
+    # '-' as a predecessor needs a blank before the arrow
+    assert word_text(parse_rules("axiom: F-F\n- -> +"), 1) == "F+F"
+
+
 def test_constants_and_functions_in_successor():
     ls = parse_rules("#define r 0.5\naxiom: A(2)\nA(x) -> A(x*r)F(sqrt(x)+sin(30))")
     (a, f) = derive(ls, steps=1)
