@@ -79,7 +79,7 @@ from growth.nodes import NodeTree
 from sway.material import Material
 from sway.state import SwayState
 
-__all__ = ["ModelReading", "AxialMode", "SwayModel", "build_model", "SagFreeError"]
+__all__ = ["ModelReading", "AxialMode", "SwayModel", "build_model", "SagFreeError", "pair_forces", "pair_energy"]
 
 
 class ModelReading(str, Enum):
@@ -104,56 +104,112 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+def _pair_scalars(a, u, a0, c0):
+    return _dot(a, u), _dot(a, c0), _dot(a, a0), _dot(u, a0), _dot(u, c0)
 
 
-def direction_kernel(d_a, d_b, a0, c0, k, literal: bool):
-    """Forces of directed triples (vectorised; works for real and complex input).
+# Forces of the two directed triples of each neighbour pair, as coefficients of a basis.
+
+# A pair is ``(a, k, b)``: node ``k`` and two of its neighbours. Direction 1 aligns ``a`` (rest
+# direction ``a0``) and pulls ``b`` (rest ``c0``) with stiffness ``k1``; direction 2 aligns ``b`` and
+# pulls ``a`` with ``k2``. With Rodrigues' minimal rotation written as two reflections,
+# ``R(a0 -> a) v = v - ((a + a0).v)/(1 + a.a0) (a + a0) + 2 (a0.v) a``, the reference of ``b`` is
+
+#     beta1 = (2 alpha - s1) a - s1 a0 + c0,   s1 = (a.c0 + alpha) / (1 + a.a0),  alpha = a0.c0,
+
+# and the balanced energy ``k1/2 |d_b - l_b beta1|^2 = k1 l_b^2 (1 - f1)``, ``f1 = u.beta1`` (``u`` the
+# current unit direction to ``b``). Its gradient (``t1 = (a.u + a0.u)/(1 + a.a0)``):
+
+#     grad_u f1 = beta1,   grad_a f1 = (2 alpha - s1) u - t1 c0 + s1 t1 a0,
+#     F_b1 = -dE1/dd_b = k1 l_b [beta1 - (2 - f1) u]
+#     F_a1 = -dE1/dd_a = k1 l_b^2 / l_a [grad_a f1 - a (a . grad_a f1)]
+
+# and symmetrically for direction 2 (swap a <-> u, a0 <-> c0, l_a <-> l_b). The force on ``k`` is
+# ``-(F_a + F_b)``. In the literal reading only the pulls act: ``F_b = k1 l_b (beta1 - u)`` on ``b``
+# and ``F_a = k2 l_a (beta2 - a)`` on ``a``, nothing on ``k`` and no gradient terms.
+
+# Every input is an array over pairs (real or complex: the complex-step derivative uses it).
+
+# Args:
+#     a: current unit direction k -> a, shape (3, P). u: same for k -> b.
+#     la, lb: current lengths |p_a - p_k|, |p_b - p_k| [m], (P,).
+#     alpha: a0 . c0 of the rest directions, (P,).
+#     k1, k2: direction stiffness of the two directed triples [N/m], (P,).
+#     literal: which reading.
+
+# Returns:
+#     ((A_a, A_u, A_a0, A_c0), (B_a, B_u, B_a0, B_c0)): per-pair coefficients [N], each (P,), with
+#     ``F_a = A_a a + A_u u + A_a0 a0 + A_c0 c0`` and ``F_b`` likewise (``a0``/``c0`` are passed
+#     separately to the assembly).
+#
+def _pair_coefficients(au, ac0, aa0, ua0, uc0, la, lb, alpha, k1, k2, literal):
+    two_alpha = 2.0 * alpha
+    q1 = 1.0 / (1.0 + aa0)
+    s1 = (ac0 + alpha) * q1
+    q2 = 1.0 / (1.0 + uc0)
+    s2 = (ua0 + alpha) * q2
+    k1lb = k1 * lb
+    k2la = k2 * la
+    if literal:
+        # F_a = k2 la (beta2 - a), beta2 = (2 alpha - s2) u - s2 c0 + a0 ; F_b likewise
+        fa = (-k2la, k2la * (two_alpha - s2), k2la, -k2la * s2)
+        fb = (k1lb * (two_alpha - s1), -k1lb, -k1lb * s1, k1lb)
+        return fa, fb
+    t1 = (au + ua0) * q1
+    t2 = (au + ac0) * q2
+    f1 = uc0 + two_alpha * au - s1 * (au + ua0)
+    f2 = aa0 + two_alpha * au - s2 * (au + ac0)
+    h1 = (two_alpha - s1) * au - t1 * ac0 + s1 * t1 * aa0  # a . grad_a f1
+    h2 = (two_alpha - s2) * au - t2 * ua0 + s2 * t2 * uc0  # u . grad_u f2
+    g1 = k1lb * lb / la  # k1 l_b^2 / l_a
+    g2 = k2la * la / lb  # k2 l_a^2 / l_b
+    fa = (-k2la * (2.0 - f2) - g1 * h1,
+          k2la * (two_alpha - s2) + g1 * (two_alpha - s1),
+          k2la + g1 * s1 * t1,
+          -k2la * s2 - g1 * t1)
+    fb = (k1lb * (two_alpha - s1) + g2 * (two_alpha - s2),
+          -k1lb * (2.0 - f1) - g2 * h2,
+          -k1lb * s1 - g2 * t2,
+          k1lb + g2 * s2 * t2)
+    return fa, fb
+
+
+def pair_forces(d_a, d_b, a0, c0, alpha, k1, k2, literal: bool):
+    """Forces on ``a`` and ``b`` of each neighbour pair from the relative positions (vectorised).
+
+    See the derivation above ``_pair_coefficients``. Works for complex input (complex step).
 
     Args:
-        d_a: ``p_a - p_k`` [m], shape (3, T) (the aligning neighbour).
-        d_b: ``p_b - p_k`` [m], shape (3, T) (the pulled neighbour).
-        a0: rest unit direction k -> a, shape (3, T).
-        c0: rest unit direction k -> b, shape (3, T).
-        k: direction stiffness K [N/m], shape (T,).
-        literal: paper's reading (force on b only) or balanced (gradient on a, k, b).
+        d_a: ``p_a - p_k`` [m], shape (3, P). d_b: ``p_b - p_k`` [m], (3, P).
+        a0, c0: rest unit directions k -> a and k -> b, (3, P).
+        alpha: ``a0 . c0``, (P,). k1, k2: stiffness [N/m], (P,).
+        literal: which reading.
 
     Returns:
-        (F_a, F_b) [N], each shape (3, T); the force on k is ``-(F_a + F_b)`` in the balanced
-        reading and zero in the literal one (there ``F_a`` is zero).
+        (F_a, F_b) [N], each (3, P). The force on k is ``-(F_a + F_b)`` (balanced) or 0 (literal).
     """
     la = np.sqrt(_dot(d_a, d_a))
-    a = d_a / la
     lb = np.sqrt(_dot(d_b, d_b))
-    c = _dot(a0, a)
-    w = _cross(a0, a)
-    wc0 = _dot(w, c0)
-    inv = 1.0 / (1.0 + c)
-    beta = c * c0 + _cross(w, c0) + (wc0 * inv) * w
-    e = d_b - lb * beta
-    if literal:
-        return np.zeros_like(e), -k * e
+    a = d_a / la
     u = d_b / lb
-    f_b = -k * (e - u * _dot(beta, e))
-    we = _dot(w, e)
-    g = (a0 * _dot(c0, e) + _cross(_cross(c0, e), a0)
-         + (_cross(c0, a0) * we + _cross(e, a0) * wc0) * inv - (wc0 * we * inv * inv) * a0)
-    g = g - a * _dot(a, g)
-    f_a = (k * lb / la) * g
+    fa, fb = _pair_coefficients(*_pair_scalars(a, u, a0, c0), la, lb, alpha, k1, k2, literal)
+    f_a = fa[0] * a + fa[1] * u + fa[2] * a0 + fa[3] * c0
+    f_b = fb[0] * a + fb[1] * u + fb[2] * a0 + fb[3] * c0
     return f_a, f_b
 
 
-def direction_energy(d_a, d_b, a0, c0, k):
-    """Energy K/2 |e|^2 of each directed triple [J], shape (T,) (for tests of the gradient)."""
+def pair_energy(d_a, d_b, a0, c0, alpha, k1, k2):
+    """Balanced energy of each pair (both directed triples) [J], shape (P,)."""
     la = np.sqrt(_dot(d_a, d_a))
-    a = d_a / la
     lb = np.sqrt(_dot(d_b, d_b))
-    c = _dot(a0, a)
-    w = _cross(a0, a)
-    beta = c * c0 + _cross(w, c0) + (_dot(w, c0) / (1.0 + c)) * w
-    e = d_b - lb * beta
-    return 0.5 * k * _dot(e, e)
+    a = d_a / la
+    u = d_b / lb
+    au, ac0, aa0, ua0, uc0 = _pair_scalars(a, u, a0, c0)
+    s1 = (ac0 + alpha) / (1.0 + aa0)
+    s2 = (ua0 + alpha) / (1.0 + uc0)
+    f1 = uc0 + 2.0 * alpha * au - s1 * (au + ua0)
+    f2 = aa0 + 2.0 * alpha * au - s2 * (au + ac0)
+    return k1 * lb * lb * (1.0 - f1) + k2 * la * la * (1.0 - f2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,8 +217,9 @@ class SwayModel:
     """A tree's constant simulation model (MuJoCo's ``mjModel``): build it with :func:`build_model`.
 
     All arrays are read-only. ``N`` is ``node_count``; ``V`` the virtual clamp neighbours (one per
-    fixed node that has no fixed parent), held at ``virtual_position``; node indices ``>= N`` in the
-    triple arrays name them.
+    fixed root with children), held at ``virtual_position``; node indices ``>= N`` in
+    ``pair_node`` name them. Work buffers make force evaluation allocation-light, so one model must
+    not be evaluated from several threads at once.
 
     Attributes:
         node_tree: the tree the model was built from.
@@ -176,17 +233,18 @@ class SwayModel:
         node_damping: K_air [N s/m], (N,).
         node_drag_area: projected wood area + one-sided leaf area [m^2], (N,).
         node_drag_coefficient_area: sum of C_d * A of wood and leaves [m^2], (N,); what drag uses.
-        node_balance_force: [N], (N, 3); constant residual force that makes the rest exact.
+        node_balance_force: [N], (N, 3); constant round-off residual that makes the rest exact.
         gravity: [m/s^2], (3,); zero when gravity is off.
         segment_stiffness: K_dis [N/m], (N,); of the segment ending at each node (0 for the root).
         segment_rest_length: [m], (N,); stress-free length (0 for the root).
-        triple_node: (T, 3) int; directed triples (a, k, b): ``a`` aligns, ``b`` is pulled.
-        triple_stiffness: K [N/m], (T,).
-        triple_rest_a: (T, 3); rest unit direction k -> a (stress-free shape).
-        triple_rest_b: (T, 3); rest unit direction k -> b.
+        pair_node: (P, 3) int; neighbour pairs (a, k, b) at node k.
+        pair_stiffness: (P, 2) [N/m]; K of "a aligns, b is pulled" and of "b aligns, a is pulled".
+        pair_rest_a: (P, 3); rest unit direction k -> a (stress-free shape).
+        pair_rest_b: (P, 3); rest unit direction k -> b.
         virtual_position: [m], (V, 3).
+        virtual_node: (V,) int; the fixed node each virtual clamp neighbour belongs to.
         first_frequency: estimated first natural frequency omega_1 [rad/s] (balanced rest
-            stiffness, free DOFs).
+            stiffness on the free DOFs; what K_air is sized with).
     """
 
     node_tree: NodeTree
@@ -204,19 +262,20 @@ class SwayModel:
     gravity: np.ndarray
     segment_stiffness: np.ndarray
     segment_rest_length: np.ndarray
-    triple_node: np.ndarray
-    triple_stiffness: np.ndarray
-    triple_rest_a: np.ndarray
-    triple_rest_b: np.ndarray
+    pair_node: np.ndarray
+    pair_stiffness: np.ndarray
+    pair_rest_a: np.ndarray
+    pair_rest_b: np.ndarray
     virtual_position: np.ndarray
+    virtual_node: np.ndarray
     first_frequency: float
     _work: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("rest_position", "stress_free_position", "node_mass", "node_fixed", "node_damping",
                      "node_drag_area", "node_drag_coefficient_area", "node_balance_force", "gravity",
-                     "segment_stiffness", "segment_rest_length", "triple_node", "triple_stiffness",
-                     "triple_rest_a", "triple_rest_b", "virtual_position"):
+                     "segment_stiffness", "segment_rest_length", "pair_node", "pair_stiffness",
+                     "pair_rest_a", "pair_rest_b", "virtual_position", "virtual_node"):
             arr = np.array(getattr(self, name))
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -229,8 +288,23 @@ class SwayModel:
         return int(self.rest_position.shape[0])
 
     @property
-    def triple_count(self) -> int:
-        return int(self.triple_node.shape[0])
+    def pair_count(self) -> int:
+        return int(self.pair_node.shape[0])
+
+    @property
+    def triple_node(self) -> np.ndarray:
+        """Directed triples (a, k, b), ``a`` aligns and ``b`` is pulled, shape (2P, 3): pair p gives
+        rows 2p (a, k, b) and 2p + 1 (b, k, a)."""
+        p = self.pair_node
+        out = np.empty((2 * p.shape[0], 3), dtype=np.int64)
+        out[0::2] = p
+        out[1::2] = p[:, ::-1]
+        return out
+
+    @property
+    def triple_stiffness(self) -> np.ndarray:
+        """K [N/m] of each directed triple, shape (2P,), in :attr:`triple_node` order."""
+        return self.pair_stiffness.reshape(-1).copy()
 
     @property
     def mass_matrix_diagonal(self) -> np.ndarray:
@@ -251,49 +325,99 @@ class SwayModel:
         """Index arrays and work buffers built once (the model's arrays stay read-only)."""
         n = self.node_count
         v = self.virtual_position.shape[0]
-        t = self.triple_count
-        tri = self.triple_node
-        seg_child = np.arange(1, n)
-        seg_parent = self.node_tree.node_parent[1:]
+        p = self.pair_count
+        parent = self.node_tree.node_parent
         literal = self.reading is ModelReading.LITERAL
-        # scatter matrix: columns [F_a of triples | F_b of triples | F of segments on child]
+        # links: node segments (parent -> child), then virtual clamp links (virtual -> root)
+        link_child = np.concatenate([np.arange(1, n), self.virtual_node.astype(np.int64)])
+        link_parent = np.concatenate([parent[1:], n + np.arange(v)])
+        s = link_child.shape[0]
+        link_of_child = {int(c): i for i, c in enumerate(link_child[: n - 1])}
+        link_of_virtual = {int(n + j): n - 1 + j for j in range(v)}
+
+        def direction_index(k: int, m: int) -> int:
+            """Index into the +/- link unit table of the direction k -> m."""
+            if m >= n:  # virtual neighbour: k -> virtual is minus the link virtual -> k
+                return s + link_of_virtual[m]
+            if m > 0 and parent[m] == k:
+                return link_of_child[m]
+            return s + link_of_child[k]  # m is k's parent
+
+        pair = self.pair_node
+        ia = np.array([direction_index(int(k), int(a)) for a, k, _ in pair], dtype=np.int64)
+        ib = np.array([direction_index(int(k), int(b)) for _, k, b in pair], dtype=np.int64)
+        # scatter matrix: columns [F_a of pairs | F_b of pairs | F of segments on child]
         rows, cols, vals = [], [], []
-        ta = np.arange(t)
+        pa = np.arange(p)
+        rows += [pair[:, 0], pair[:, 2]]
+        cols += [pa, p + pa]
+        vals += [np.ones(p), np.ones(p)]
         if not literal:
-            rows += [tri[:, 0], tri[:, 1]]
-            cols += [ta, ta]
-            vals += [np.ones(t), -np.ones(t)]
-            rows += [tri[:, 2], tri[:, 1]]
-            cols += [t + ta, t + ta]
-            vals += [np.ones(t), -np.ones(t)]
-        else:
-            rows += [tri[:, 2]]
-            cols += [t + ta]
-            vals += [np.ones(t)]
-        rows += [seg_child, seg_parent]
-        cols += [2 * t + seg_child - 1, 2 * t + seg_child - 1]
+            rows += [pair[:, 1], pair[:, 1]]
+            cols += [pa, p + pa]
+            vals += [-np.ones(p), -np.ones(p)]
+        seg = np.arange(n - 1)
+        rows += [seg + 1, parent[1:]]
+        cols += [2 * p + seg, 2 * p + seg]
         vals += [np.ones(n - 1), -np.ones(n - 1)]
         rows = np.concatenate(rows)
         cols = np.concatenate(cols)
         vals = np.concatenate(vals)
         keep = rows < n
-        keep &= ~np.concatenate([self.node_fixed, np.ones(v, bool)])[rows]
-        scatter = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, 2 * t + n - 1))
+        keep[keep] &= ~self.node_fixed[rows[keep]]
+        scatter = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, 2 * p + n - 1))
         scatter.sum_duplicates()
         w = self._work
         w["scatter"] = scatter
-        w["tri_a"] = tri[:, 0].copy()
-        w["tri_k"] = tri[:, 1].copy()
-        w["tri_b"] = tri[:, 2].copy()
-        w["a0"] = np.ascontiguousarray(self.triple_rest_a.T)
-        w["c0"] = np.ascontiguousarray(self.triple_rest_b.T)
-        w["seg_child"] = seg_child
-        w["seg_parent"] = seg_parent
-        w["ext"] = np.empty((3, n + v))
-        w["ext"][:, n:] = self.virtual_position.T
-        w["col"] = np.empty((3, 2 * t + n - 1))
-        w["const"] = (self.node_mass[:, None] * self.gravity[None, :] + self.node_balance_force)
-        w["const"][self.node_fixed] = 0.0
+        w["link_child"] = link_child
+        w["link_parent"] = link_parent
+        w["ia"] = ia
+        w["ib"] = ib
+        w["la_index"] = ia % s
+        w["lb_index"] = ib % s
+        w["a0"] = np.ascontiguousarray(self.pair_rest_a.T)
+        w["c0"] = np.ascontiguousarray(self.pair_rest_b.T)
+        w["alpha"] = _dot(w["a0"], w["c0"])
+        w["k1"] = np.ascontiguousarray(self.pair_stiffness[:, 0])
+        w["k2"] = np.ascontiguousarray(self.pair_stiffness[:, 1])
+        w["seg_k"] = np.ascontiguousarray(self.segment_stiffness[1:])
+        w["seg_l0"] = np.ascontiguousarray(self.segment_rest_length[1:])
+        ext = np.empty((3, n + v))
+        ext[:, n:] = self.virtual_position.T
+        w["ext"] = ext
+        w["link"] = np.empty((3, s))
+        w["unit"] = np.empty((3, 2 * s))
+        w["length"] = np.empty(s)
+        basis = np.empty((4, 3, p))
+        basis[2] = w["a0"]
+        basis[3] = w["c0"]
+        w["basis"] = basis
+        w["coef"] = np.empty((2, 4, p))
+        w["col"] = np.empty((3, 2 * p + n - 1))
+        # (2, 3, P) view of the pair columns: [r, c] -> col[c, r P : (r + 1) P]
+        w["col_pairs"] = w["col"][:, : 2 * p].reshape(3, 2, p).transpose(1, 0, 2)
+        w["tmp"] = np.empty(max(p, n - 1))
+        const = self.node_mass[:, None] * self.gravity[None, :] + self.node_balance_force
+        const[self.node_fixed] = 0.0
+        w["const"] = const
+
+    def _link_units(self, position: np.ndarray) -> None:
+        """Fill the work buffers: link vectors, lengths and the +/- unit table."""
+        w = self._work
+        n = self.node_count
+        ext, link, unit, length = w["ext"], w["link"], w["unit"], w["length"]
+        ext[:, :n] = position.T
+        lc, lp = w["link_child"], w["link_parent"]
+        s = length.shape[0]
+        for c in range(3):
+            row = ext[c]
+            np.subtract(row.take(lc), row.take(lp), out=link[c])
+        np.multiply(link[0], link[0], out=length)
+        length += link[1] * link[1]
+        length += link[2] * link[2]
+        np.sqrt(length, out=length)
+        np.divide(link, length, out=unit[:, :s])
+        np.negative(unit[:, :s], out=unit[:, s:])
 
     # -- forces --------------------------------------------------------------------------------
 
@@ -308,20 +432,34 @@ class SwayModel:
         position = self._check_position(position)
         w = self._work
         n = self.node_count
-        t = self.triple_count
-        ext = w["ext"]
-        ext[:, :n] = position.T
-        pk = ext[:, w["tri_k"]]
-        d_a = ext[:, w["tri_a"]] - pk
-        d_b = ext[:, w["tri_b"]] - pk
-        f_a, f_b = direction_kernel(d_a, d_b, w["a0"], w["c0"], self.triple_stiffness,
-                                    self.reading is ModelReading.LITERAL)
-        col = w["col"]
-        col[:, :t] = f_a
-        col[:, t:2 * t] = f_b
-        d = ext[:, w["seg_child"]] - ext[:, w["seg_parent"]]
-        length = np.sqrt(_dot(d, d))
-        col[:, 2 * t:] = d * (-self.segment_stiffness[1:] * (length - self.segment_rest_length[1:]) / length)
+        p = self.pair_count
+        self._link_units(position)
+        unit, length, col = w["unit"], w["length"], w["col"]
+        ia, ib = w["ia"], w["ib"]
+        basis = w["basis"]  # (4, 3, P): a, u, a0, c0
+        a, u = basis[0], basis[1]
+        for c in range(3):
+            row = unit[c]
+            row.take(ia, out=a[c])
+            row.take(ib, out=u[c])
+        la = length.take(w["la_index"])
+        lb = length.take(w["lb_index"])
+        fa, fb = _pair_coefficients(*_pair_scalars(a, u, basis[2], basis[3]), la, lb, w["alpha"], w["k1"],
+                                    w["k2"], self.reading is ModelReading.LITERAL)
+        coef = w["coef"]  # (2, 4, P)
+        for j in range(4):
+            coef[0, j] = fa[j]
+            coef[1, j] = fb[j]
+        # F_a, F_b = coefficients . basis, written straight into the scatter columns
+        np.einsum("rjp,jcp->rcp", coef, basis, out=w["col_pairs"])
+        # segments: F_child = -K_dis (l - l0) unit
+        s_real = n - 1
+        tmp = w["tmp"][:s_real]
+        np.subtract(length[:s_real], w["seg_l0"], out=tmp)
+        tmp *= w["seg_k"]
+        np.negative(tmp, out=tmp)
+        for c in range(3):
+            np.multiply(tmp, unit[c, :s_real], out=col[c, 2 * p:])
         if out is None:
             out = np.empty((n, 3))
         scatter = w["scatter"]
@@ -369,31 +507,67 @@ class SwayModel:
         l0 = self.node_tree.segment_length[1:]
         return float(np.max(np.abs(length - l0) / l0))
 
-    def total_energy_elastic(self, position: np.ndarray) -> float:
-        """Elastic energy [J] (balanced reading's potential; for the literal reading it is only the
-        energy the balanced terms would store)."""
-        position = self._check_position(position)
-        w = self._work
+    def _pair_relative(self, position: np.ndarray, dtype=np.float64):
+        """``p_a - p_k`` and ``p_b - p_k`` of every pair, (3, P) each (a fresh copy)."""
         n = self.node_count
-        ext = np.empty((3, n + self.virtual_position.shape[0]))
+        ext = np.empty((3, n + self.virtual_position.shape[0]), dtype=dtype)
         ext[:, :n] = position.T
         ext[:, n:] = self.virtual_position.T
-        pk = ext[:, w["tri_k"]]
-        e_dir = direction_energy(ext[:, w["tri_a"]] - pk, ext[:, w["tri_b"]] - pk, w["a0"], w["c0"],
-                                 self.triple_stiffness).sum()
-        d = ext[:, w["seg_child"]] - ext[:, w["seg_parent"]]
+        pair = self.pair_node
+        pk = ext[:, pair[:, 1]]
+        return ext[:, pair[:, 0]] - pk, ext[:, pair[:, 2]] - pk, ext
+
+    def elastic_energy(self, position: np.ndarray) -> float:
+        """Elastic energy of the balanced terms [J] (the potential of the balanced reading)."""
+        position = self._check_position(position)
+        w = self._work
+        d_a, d_b, ext = self._pair_relative(position)
+        e_dir = pair_energy(d_a, d_b, w["a0"], w["c0"], w["alpha"], w["k1"], w["k2"]).sum()
+        d = ext[:, 1:self.node_count] - ext[:, self.node_tree.node_parent[1:]]
         length = np.sqrt(_dot(d, d))
-        e_dis = 0.5 * np.sum(self.segment_stiffness[1:] * (length - self.segment_rest_length[1:]) ** 2)
+        e_dis = 0.5 * np.sum(w["seg_k"] * (length - w["seg_l0"]) ** 2)
         return float(e_dir + e_dis)
 
     # -- stiffness -----------------------------------------------------------------------------
+
+    def _stiffness_pattern(self):
+        """Row/column of every stiffness entry the assembly produces, and its place in the CSR."""
+        w = self._work
+        if "k_pattern" in w:
+            return w["k_pattern"]
+        n = self.node_count
+        v = self.virtual_position.shape[0]
+        pair = self.pair_node
+        # pair entries, ordered (pair, force role a/b/k, force comp, x role a/b/k, x comp)
+        node = pair[:, [0, 2, 1]]  # roles a, b, k
+        comp = np.arange(3)
+        rows = (3 * node[:, :, None, None, None] + comp[None, None, :, None, None])
+        cols = (3 * node[:, None, None, :, None] + comp[None, None, None, None, :])
+        rows, cols = np.broadcast_arrays(rows, cols)
+        seg_c = np.arange(1, n)
+        seg_p = self.node_tree.node_parent[1:]
+        snode = np.stack([seg_c, seg_p], axis=1)
+        srows = 3 * snode[:, :, None, None, None] + comp[None, None, :, None, None]
+        scols = 3 * snode[:, None, None, :, None] + comp[None, None, None, None, :]
+        srows, scols = np.broadcast_arrays(srows, scols)
+        rows = np.concatenate([rows.reshape(-1), srows.reshape(-1)])
+        cols = np.concatenate([cols.reshape(-1), scols.reshape(-1)])
+        fixed_dof = np.concatenate([np.repeat(self.node_fixed, 3), np.ones(3 * v, bool)])
+        keep = ~fixed_dof[rows] & ~fixed_dof[cols]
+        key = rows[keep] * (3 * n) + cols[keep]
+        uniq, inverse = np.unique(key, return_inverse=True)
+        indptr = np.searchsorted(uniq // (3 * n), np.arange(3 * n + 1))
+        pattern = (keep, inverse, uniq.size, indptr, (uniq % (3 * n)).astype(np.int64))
+        w["k_pattern"] = pattern
+        return pattern
 
     def stiffness_matrix(self, position: np.ndarray | None = None, *, reading: ModelReading | None = None) -> sp.csr_matrix:
         """Tangent stiffness ``K = -d(internal_force)/dx`` [N/m], sparse (3N, 3N), CSR.
 
         Exact to round-off: segment terms analytically, direction terms by the complex-step
-        derivative of the (analytic) triple kernel. Rows *and* columns of fixed nodes' degrees of
-        freedom are zero (fixed nodes never move). Symmetric for the balanced reading.
+        derivative of the analytic pair forces (no step-size error). Rows *and* columns of fixed
+        nodes' degrees of freedom are zero (fixed nodes never move). Symmetric for the balanced
+        reading; the sparsity pattern is the same at every position.
 
         Args:
             position: where to linearise [m], (N, 3); the rest shape if None.
@@ -404,76 +578,44 @@ class SwayModel:
         literal = reading is ModelReading.LITERAL
         w = self._work
         n = self.node_count
-        v = self.virtual_position.shape[0]
-        ext = np.empty((3, n + v))
-        ext[:, :n] = position.T
-        ext[:, n:] = self.virtual_position.T
-        ia, ik, ib = w["tri_a"], w["tri_k"], w["tri_b"]
-        pk = ext[:, ik]
-        d_a = ext[:, ia] - pk
-        d_b = ext[:, ib] - pk
-        t = self.triple_count
+        d_a, d_b, ext = self._pair_relative(position)
         h = 1e-30
-        # dF[role_force][role_x] : (3 force comp, 3 x comp, T)
-        blocks = {}
-        for which, base in (("a", d_a), ("b", d_b)):
-            for comp in range(3):
+        # jac[fr][xr]: d F_fr / d d_xr, shape (3 force comp, 3 x comp, P), for fr, xr in (a, b)
+        jac = np.empty((2, 3, 2, 3, self.pair_count))
+        for xr, base in enumerate((d_a, d_b)):
+            for cx in range(3):
                 da = d_a.astype(complex)
                 db = d_b.astype(complex)
-                (da if which == "a" else db)[comp] += 1j * h
-                f_a, f_b = direction_kernel(da, db, w["a0"], w["c0"], self.triple_stiffness, literal)
-                blocks[("a", which, comp)] = f_a.imag / h
-                blocks[("b", which, comp)] = f_b.imag / h
-        rows, cols, vals = [], [], []
-        node_of = {"a": ia, "b": ib, "k": ik}
-        for fr in ("a", "b", "k"):
-            for xr in ("a", "b", "k"):
-                for cx in range(3):
-                    if xr == "k":
-                        if fr == "k":
-                            dfx = (blocks[("a", "a", cx)] + blocks[("b", "a", cx)]
-                                   + blocks[("a", "b", cx)] + blocks[("b", "b", cx)])
-                        else:
-                            dfx = -(blocks[(fr, "a", cx)] + blocks[(fr, "b", cx)])
-                    else:
-                        if fr == "k":
-                            dfx = -(blocks[("a", xr, cx)] + blocks[("b", xr, cx)])
-                        else:
-                            dfx = blocks[(fr, xr, cx)]
-                    if literal and fr != "b":
-                        continue
-                    for cf in range(3):
-                        rows.append(3 * node_of[fr] + cf)
-                        cols.append(3 * node_of[xr] + cx)
-                        vals.append(-dfx[cf])
-        # segments: K_e = k u u^T + k (1 - l0/l)(I - u u^T) on (child, parent) blocks
-        d = ext[:, w["seg_child"]] - ext[:, w["seg_parent"]]
+                (da, db)[xr][cx] += 1j * h
+                f_a, f_b = pair_forces(da, db, w["a0"], w["c0"], w["alpha"], w["k1"], w["k2"], literal)
+                jac[0, :, xr, cx] = f_a.imag / h
+                jac[1, :, xr, cx] = f_b.imag / h
+        # roles a, b, k: dF/dx_k = -(dF/dd_a + dF/dd_b); F_k = -(F_a + F_b) (balanced only)
+        full = np.zeros((3, 3, 3, 3, self.pair_count))
+        full[:2, :, :2] = jac
+        full[:2, :, 2] = -(jac[:, :, 0] + jac[:, :, 1])
+        if not literal:
+            full[2] = -(full[0] + full[1])
+        vals = -np.moveaxis(full, -1, 0).reshape(-1)
+        # segments: K_e = k u u^T + k (1 - l0/l)(I - u u^T); blocks (c,c)=K_e, (c,p)=-K_e, ...
+        d = ext[:, 1:n] - ext[:, self.node_tree.node_parent[1:]]
         length = np.sqrt(_dot(d, d))
-        u = d / length
-        ks = self.segment_stiffness[1:]
-        kt = ks * (1.0 - self.segment_rest_length[1:] / length)
-        for cf in range(3):
-            for cx in range(3):
-                blk = (ks - kt) * u[cf] * u[cx] + (kt if cf == cx else 0.0)
-                for rf, rx, sign in ((w["seg_child"], w["seg_child"], 1.0), (w["seg_parent"], w["seg_parent"], 1.0),
-                                     (w["seg_child"], w["seg_parent"], -1.0), (w["seg_parent"], w["seg_child"], -1.0)):
-                    rows.append(3 * rf + cf)
-                    cols.append(3 * rx + cx)
-                    vals.append(sign * blk)
-        rows = np.concatenate(rows)
-        cols = np.concatenate(cols)
-        vals = np.concatenate(vals)
-        fixed_dof = np.concatenate([np.repeat(self.node_fixed, 3), np.ones(3 * v, bool)])
-        keep = ~fixed_dof[rows] & ~fixed_dof[cols]
-        k = sp.coo_matrix((vals[keep], (rows[keep], cols[keep])), shape=(3 * n, 3 * n)).tocsr()
-        k.sum_duplicates()
-        return k
+        unit = d / length
+        ks = w["seg_k"]
+        kt = ks * (1.0 - w["seg_l0"] / length)
+        ke = (ks - kt)[None, None, :] * unit[:, None, :] * unit[None, :, :] + kt[None, None, :] * np.eye(3)[:, :, None]
+        sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
+        seg = sign[:, None, :, None, None] * ke[None, :, None, :, :]  # (2, 3, 2, 3, S)
+        svals = np.moveaxis(seg, -1, 0).reshape(-1)
+        keep, inverse, nnz, indptr, indices = self._stiffness_pattern()
+        data = np.bincount(inverse, weights=np.concatenate([vals, svals])[keep], minlength=nnz)
+        return sp.csr_matrix((data, indices, indptr), shape=(3 * n, 3 * n))
 
     def max_eigenvalue_estimate(self, *, iterations: int = 60, rng: np.random.Generator | int | None = 0) -> float:
         """Largest |eigenvalue| of M^-1 K at rest (omega_max^2 [1/s^2]) by power iteration, +5 % margin."""
         k = self.stiffness_matrix()
         minv = 1.0 / self.mass_matrix_diagonal
-        gen = np.random.default_rng(rng)
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         x = gen.standard_normal(3 * self.node_count)
         x[np.repeat(self.node_fixed, 3)] = 0.0
         lam = 0.0
@@ -544,8 +686,7 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
             length = float(np.mean(seg_len[ch]))
             virtual_index[k] = n + len(virtual)
             virtual.append(pos[k] - length * np.asarray(down))
-    tri = []
-    tri_k = []
+    pairs_out = []  # (a, k, b, k_ab)
     for k in range(n):
         nbrs = []
         springs = []
@@ -560,25 +701,25 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
             springs.append(2.0 * seg_ei[c] / seg_len[c])
         if len(nbrs) < 2:
             continue
-        pairs = _pair_stiffness(springs)
-        for (ia, ib), kab in pairs.items():
-            a, b = nbrs[ia], nbrs[ib]
-            tri.append((a, k, b, kab))
-            tri.append((b, k, a, kab))
-    triple_node = np.array([(a, k, b) for a, k, b, _ in tri], dtype=np.int64).reshape(-1, 3)
-    pair_k = np.array([x[3] for x in tri], dtype=float)
+        for (ia, ib), kab in _pair_stiffness(springs).items():
+            pairs_out.append((nbrs[ia], k, nbrs[ib], kab))
+    pair_node = np.array([x[:3] for x in pairs_out], dtype=np.int64).reshape(-1, 3)
+    pair_k = np.array([x[3] for x in pairs_out], dtype=float)
     virtual_position = np.array(virtual, dtype=float).reshape(-1, 3)
+    virtual_node = np.array(sorted(virtual_index, key=virtual_index.get), dtype=np.int64)
     ext_pos = np.vstack([pos, virtual_position])
-    lb = np.linalg.norm(ext_pos[triple_node[:, 2]] - ext_pos[triple_node[:, 1]], axis=1)
+    la = np.linalg.norm(ext_pos[pair_node[:, 0]] - ext_pos[pair_node[:, 1]], axis=1)
+    lb = np.linalg.norm(ext_pos[pair_node[:, 2]] - ext_pos[pair_node[:, 1]], axis=1)
     if direction_stiffness is None:
-        triple_k = pair_k / (2.0 * lb ** 2)
+        # k_ab theta^2 / 2 shared by the two directed triples: K l^2 theta^2 / 2 each half
+        pair_stiffness = np.stack([pair_k / (2.0 * lb ** 2), pair_k / (2.0 * la ** 2)], axis=1)
     else:
-        triple_k = np.full(len(tri), float(direction_stiffness))
+        pair_stiffness = np.full((len(pairs_out), 2), float(direction_stiffness))
     seg_k = np.zeros(n)
     seg_k[1:] = seg_ea[1:] / seg_len[1:]
     if axial is AxialMode.SOFTENED:
         seg_k[1:] = np.minimum(seg_k[1:], axial_softening * 16.0 * seg_ei[1:] / seg_len[1:] ** 3)
-    return triple_node, triple_k, seg_k, virtual_position, seg_len
+    return pair_node, pair_stiffness.reshape(-1, 2), seg_k, virtual_position, virtual_node
 
 
 def _lumped(tree: NodeTree, material: Material):
@@ -600,15 +741,13 @@ def _lumped(tree: NodeTree, material: Material):
     return mass, drag_area, cda
 
 
-def _rest_directions(triple_node, ext_pos):
-    d_a = ext_pos[triple_node[:, 0]] - ext_pos[triple_node[:, 1]]
-    d_b = ext_pos[triple_node[:, 2]] - ext_pos[triple_node[:, 1]]
-    # normalise exactly as the kernel does (same operation order) so the rest is exact
-    da = np.ascontiguousarray(d_a.T)
-    db = np.ascontiguousarray(d_b.T)
-    a0 = da / np.sqrt(_dot(da, da))
-    c0 = db / np.sqrt(_dot(db, db))
-    return a0.T.copy(), c0.T.copy()
+def _rest_directions(model_like: "SwayModel", x_star: np.ndarray):
+    """Rest unit directions of every pair from the stress-free shape, computed by the very code the
+    force uses (the link unit table), so that at rest the current and rest directions agree bitwise."""
+    model_like._link_units(x_star)
+    w = model_like._work
+    unit = w["unit"]
+    return unit[:, w["ia"]].T.copy(), unit[:, w["ib"]].T.copy()
 
 
 def _segment_lengths(tree: NodeTree, position: np.ndarray) -> np.ndarray:
@@ -674,24 +813,26 @@ def build_model(
         raise ValueError(f"build_model: direction_stiffness must be > 0, got {direction_stiffness!r}")
 
     n = node_tree.node_count
-    triple_node, triple_k, seg_k, virtual_position, seg_len0 = _build_topology(
+    pair_node, pair_stiffness, seg_k, virtual_position, virtual_node = _build_topology(
         node_tree, material, axial, float(axial_softening), direction_stiffness)
     mass, drag_area, cda = _lumped(node_tree, material)
     g_vec = np.array([0.0, 0.0, -material.gravity]) if gravity else np.zeros(3)
     x0 = node_tree.node_position.copy()
 
     def make(x_star: np.ndarray, balance: np.ndarray, damping: np.ndarray, omega1: float, rd: ModelReading):
-        ext = np.vstack([x_star, virtual_position])
-        ra, rb = _rest_directions(triple_node, ext)
-        return SwayModel(
+        fields = dict(
             node_tree=node_tree, material=material, reading=rd, axial=axial,
             rest_position=x0, stress_free_position=x_star, node_mass=mass,
             node_fixed=node_tree.node_fixed.copy(), node_damping=damping, node_drag_area=drag_area,
             node_drag_coefficient_area=cda, node_balance_force=balance, gravity=g_vec,
             segment_stiffness=seg_k, segment_rest_length=_segment_lengths(node_tree, x_star),
-            triple_node=triple_node, triple_stiffness=triple_k, triple_rest_a=ra, triple_rest_b=rb,
-            virtual_position=virtual_position, first_frequency=omega1,
+            pair_node=pair_node, pair_stiffness=pair_stiffness,
+            pair_rest_a=np.zeros((pair_node.shape[0], 3)), pair_rest_b=np.zeros((pair_node.shape[0], 3)),
+            virtual_position=virtual_position, virtual_node=virtual_node, first_frequency=omega1,
         )
+        ra, rb = _rest_directions(SwayModel(**fields), x_star)
+        fields.update(pair_rest_a=ra, pair_rest_b=rb)
+        return SwayModel(**fields)
 
     zeros = np.zeros((n, 3))
     model = make(x0, zeros, np.zeros(n), 0.0, reading)
