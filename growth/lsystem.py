@@ -2,16 +2,16 @@
 
 The rule-file format is documented in ``docs/rules.md``. In short::
 
-    name: honda_2_6a
+    name: demo
     #define r1 0.9
-    angle: 45                    # (degrees at the text edge; TurtleSettings holds radians)
+    angle: 45                    /* degrees at the text edge; TurtleSettings holds radians */
     derivation length: 10
     ignore: + - /
-    axiom: A(1,10)
+    axiom: A(1,10) b a a
     A(l,w) : l > 0.01 -> !(w)F(l)[&(45)B(l*r1,w)]/(137.5)A(l*r1,w*0.707)
-    b < a -> b                   # context-sensitive
-    X -> (0.3) F[+X]             # stochastic alternatives, probabilities sum to 1
-    X -> (0.7) F[-X]
+    b < a -> b                   /* context-sensitive */
+    B(l,w) -> (0.3) F(l)[+B(l*r1,w)]   /* stochastic alternatives: probabilities sum to 1 */
+    B(l,w) -> (0.7) F(l)[-B(l*r1,w)]
     decomposition:
     homomorphism:
 
