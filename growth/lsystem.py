@@ -1020,7 +1020,8 @@ def _parse_production(
         text=body.strip(),
         key=key,
     )
-    return prod, arities
+    contexts = [(m.symbol, len(m.params), m.column) for m in left_mods + right_mods if m.symbol not in "[]"]
+    return prod, arities, contexts
 
 
 def parse_word(text: str, *, constants: dict[str, float] | None = None, source: str = "<word>") -> list[Module]:
@@ -1163,15 +1164,17 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
     # Rules
     compiled: dict[str, list[Production]] = {s: [] for s in _SECTIONS}
     produced: list[tuple[str, int, int, int, str]] = []  # (symbol, arity, line, column, section)
+    context_modules: list[tuple[str, int, int, int]] = []  # (symbol, arity, line, column)
     for sec in ("productions", "decomposition", "homomorphism"):
         for raw, lineno, arrow, arrow_len in rules[sec]:
             place = {"source": source, "line": lineno}
             indent = len(raw) - len(raw.lstrip())
-            prod, arities = _parse_production(
+            prod, arities, contexts = _parse_production(
                 raw[indent:], indent + 1, place, constants, random_source, arrow - indent, arrow_len
             )
             compiled[sec].append(prod)
             produced.extend((s, a, lineno, c, sec) for s, a, c in arities)
+            context_modules.extend((s, a, lineno, c) for s, a, c in contexts)
     # Axiom
     axiom: list[Module] = []
     d = directive("axiom")
@@ -1206,6 +1209,21 @@ def parse_rules(text: str, *, source: str = "<rules>") -> LSystem:
                     line=lineno,
                     column=col,
                 )
+    # A context module must have a parameter count the word can hold, else its rule never applies.
+    word_arities: dict[str, set[int]] = {}
+    for symbol, arity, _l, _c, where in produced:
+        if where != "homomorphism":
+            word_arities.setdefault(symbol, set()).add(arity)
+    for symbol, arity, lineno, col in context_modules:
+        have = word_arities.get(symbol)
+        if have is not None and arity not in have:
+            raise RuleError(
+                f"wrong parameter count: context module {symbol!r} has {arity} parameter(s), but the axiom "
+                f"and rules only make {symbol!r} with {' or '.join(str(a) for a in sorted(have))}",
+                source=source,
+                line=lineno,
+                column=col,
+            )
     # Ignore
     ignore: frozenset[str] = frozenset()
     d = directive("ignore")

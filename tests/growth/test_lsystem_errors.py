@@ -59,6 +59,8 @@ def error_of(text, source="bad.rules"):
         # wrong parameter count
         ("axiom: A(1,2)\nA(x) -> B", "module 'A' has 2 parameter\\(s\\) here, but the production for 'A' \\(line 2\\) expects 1", 1, 8),
         ("axiom: A(1)\nA(x) -> A(x,1)", "has 2 parameter", 2, 9),
+        ("axiom: A(1)B\nA(x,y) < B -> C", "context module 'A' has 2 parameter", 2, 1),
+        ("axiom: BA(1)\nB > A -> C", "context module 'A' has 0 parameter", 2, 5),
         ("axiom: A(1)\nA(x) -> A(x)\nhomomorphism:\nA(x,y) -> F", "homomorphism rule for 'A'", 1, 8),
     ],
 )
