@@ -26,6 +26,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -601,6 +602,7 @@ def derive(
     steps: int | None = None,
     rng: np.random.Generator | int | None = None,
     max_modules: int = DEFAULT_MAX_MODULES,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[Module]:
     """Rewrite the axiom ``steps`` times in parallel.
 
@@ -614,6 +616,7 @@ def derive(
         steps: number of derivation steps; defaults to ``lsystem.derivation_length``.
         rng: random source for stochastic rules and ``ran``/``nran``; defaults to ``lsystem.seed``.
         max_modules: the word may not grow past this many modules.
+        progress: called as ``progress(step, module_count)`` after every step (for progress bars).
 
     Returns:
         The derived word.
@@ -623,6 +626,8 @@ def derive(
         RuleError: an expression failed (division by zero, math domain), naming the rule's line and
             the step.
     """
+    if not isinstance(lsystem, LSystem):
+        raise TypeError(f"lsystem must be an LSystem (see parse_rules/load_rules), got {type(lsystem).__name__}")
     if steps is None:
         steps = lsystem.derivation_length
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
@@ -635,13 +640,13 @@ def derive(
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _derive(lsystem, int(steps), max_modules)
+        return _derive(lsystem, int(steps), int(max_modules), progress)
     finally:
         if gc_was_enabled:
             gc.enable()
 
 
-def _derive(lsystem: LSystem, steps: int, max_modules: int) -> list[Module]:
+def _derive(lsystem: LSystem, steps: int, max_modules: int, progress) -> list[Module]:
     prod = lsystem._production_table
     decomp = lsystem._decomposition_table
     word = list(lsystem.axiom)
@@ -664,6 +669,8 @@ def _derive(lsystem: LSystem, steps: int, max_modules: int) -> list[Module]:
             word = _rewrite_recursive(lsystem, decomp, word, step=step, max_modules=max_modules, what="decomposition")
         if lsystem._has_cut:
             word = _apply_cut(word)
+        if progress is not None:
+            progress(step, len(word))
     return word
 
 

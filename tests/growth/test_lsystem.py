@@ -303,8 +303,17 @@ def test_runaway_decomposition_recursion():
     assert info.value.line == 3
 
 
+def test_progress_reports_every_step():
+    ls = parse_rules("axiom: F\nF -> FF")
+    seen = []
+    derive(ls, steps=4, progress=lambda step, count: seen.append((step, count)))
+    assert seen == [(1, 2), (2, 4), (3, 8), (4, 16)]
+
+
 def test_derive_arguments_checked():
     ls = parse_rules("axiom: F\nF -> FF")
+    with pytest.raises(TypeError, match="lsystem must be an LSystem"):
+        derive("F -> FF")
     with pytest.raises(ValueError, match="steps"):
         derive(ls, steps=-1)
     with pytest.raises(ValueError, match="max_modules"):
