@@ -140,6 +140,8 @@ class BakeSettings:
             value = getattr(self, f.name)
             if f.name in ("wind_options",):
                 continue
+            if value is None and f.name in ("preview", "gif"):
+                value = False  # "no picture" (None elsewhere means "the default", which is left out)
             if value is None:
                 continue
             key = f.name.replace("_", "-")
@@ -253,7 +255,9 @@ def load_config(path: str | os.PathLike) -> tuple[dict, str]:
         msg = str(exc)
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
         line, col = (int(m.group(1)), int(m.group(2))) if m else (0, 0)
-        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", msg)
+        if not m and "(at end of document)" in msg:
+            line = max(1, len(text.splitlines()))
+        msg = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", msg)
         raise ConfigError(f"not valid TOML: {msg}", source=str(p), line=line, column=col) from None
     return data, text
 

@@ -304,14 +304,23 @@ def _register_optional_integrators() -> None:
         importlib.import_module("sway.modal")
 
 
-def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None) -> dict:
-    """Layer metadata of a baked file: the toolkit version and every setting (plain data)."""
-    meta = {
-        "treesway_version": __version__,
-        "treesway_settings": settings.to_dict(),
+def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None, motion: Motion | None = None) -> dict:
+    """Layer metadata of a baked file: the toolkit version, every setting, and what the run resolved.
+
+    ``treeswaySettings`` is the bake's settings in config-file form (a TOML file with these keys
+    repeats the bake); ``treeswayRun`` is what the simulation resolved (model, integrator, step,
+    wind with its seed, material). Wall times are left out so the same settings give the same file.
+    """
+    meta: dict = {
+        "treeswayVersion": __version__,
+        "treeswaySettings": settings.to_dict(),
     }
     if grow is not None:
-        meta["treesway_tree"] = {"name": grow.name, "node_count": grow.node_count, "point_count": grow.point_count}
+        meta["treeswayTree"] = {"name": grow.name, "nodeCount": grow.node_count, "pointCount": grow.point_count,
+                                "moduleCount": grow.module_count}
+    if motion is not None:
+        meta["treeswayRun"] = {k: v for k, v in (motion.settings or {}).items()
+                               if k not in ("wall_time", "tree", "wind_kind")}
     return meta
 
 
@@ -371,12 +380,12 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -
     if not motion.ok:
         return BakeResult(ok=False, message=motion.message or "the simulation diverged", settings=settings,
                           grow=grow, motion=motion, seconds=seconds)
-    # The preview draws from the motion, which records where it came from.
-    motion = dataclasses.replace(motion, settings={**motion.settings, "tree": grow.name,
-                                                   "wind": settings.wind})
+    metadata = usd_metadata(settings, grow, motion)
     t0 = time.perf_counter()
     report = write_usd(settings.output, motion, up_axis=up_axis, reduce_tolerance=settings.reduce_tolerance,
-                       metadata=usd_metadata(settings, grow))
+                       metadata=metadata)
+    # The preview's title names the tree.
+    motion = dataclasses.replace(motion, settings={**motion.settings, "tree": grow.name})
     seconds["export"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     preview = gif = None

@@ -87,7 +87,7 @@ class ProgressBar:
         now = self._clock() if now is None else now
         elapsed = max(now - self._start, 0.0)
         frac = self.done / self.total
-        filled = int(round(frac * self.width))
+        filled = int(frac * self.width)
         bar = "#" * filled + "." * (self.width - filled)
         rate = self.done / elapsed if elapsed > 0 else 0.0
         if self.done >= self.total:

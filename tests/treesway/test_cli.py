@@ -263,11 +263,13 @@ def test_bake_small_tree_writes_usd_with_settings_and_a_preview(tmp_path, capsys
     data = dict(stage.GetRootLayer().customLayerData)
     from treesway import __version__
 
-    assert data["treesway_version"] == __version__
-    settings = dict(data["treesway_settings"])
+    assert data["treeswayVersion"] == __version__
+    settings = dict(data["treeswaySettings"])
     assert settings["tree"] == "honda_2_6a" and settings["steps"] == 4 and settings["seed"] == 3
     assert settings["duration"] == 0.25 and settings["frame-rate"] == 24.0
     assert stage.GetEndTimeCode() - stage.GetStartTimeCode() == pytest.approx(6.0)
+    run_record = dict(data["treeswayRun"])
+    assert "wall_time" not in run_record and run_record["wind"]["seed"] == 3
     assert png.stat().st_size > 1000
 
 

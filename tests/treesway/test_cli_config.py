@@ -1,0 +1,207 @@
+"""TOML configuration: every option from a file, flags override it, errors name the key and its place."""
+
+import pytest
+
+from sway.material import Material
+from treesway.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
+from treesway.config import (
+    BakeSettings,
+    ConfigError,
+    TOP_LEVEL_OPTIONS,
+    docstring_attributes,
+    load_config,
+    settings_from_mapping,
+)
+
+
+def write(tmp_path, text, name="bake.toml"):
+    p = tmp_path / name
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def from_text(tmp_path, text):
+    p = write(tmp_path, text)
+    data, raw = load_config(p)
+    return settings_from_mapping(data, source=str(p), text=raw, folder=p.parent, section_classes={"material": Material})
+
+
+def test_every_top_level_option_and_tables(tmp_path):
+    s = from_text(tmp_path, """
+tree = "honda_2_6b"
+steps = 3
+seed = 5
+reading = "literal"
+integrator = "verlet"
+duration = 2          # an int is taken for a float
+frame-rate = 30
+dt = 0.001
+gravity = false
+up-axis = "Y"
+reduce-tolerance = 0.001
+output = "x.usdc"
+preview = false
+gif = "x.gif"
+
+[wind]
+kind = "sine"
+amplitude = 2.5
+frequency = 0.7
+
+[material]
+youngs-modulus = 9e9
+damping_ratio = 0.08    # snake_case is accepted too
+""")
+    assert s == BakeSettings(tree="honda_2_6b", steps=3, seed=5, reading="literal", integrator="verlet",
+                             duration=2.0, frame_rate=30.0, dt=0.001, gravity=False, up_axis="Y",
+                             reduce_tolerance=0.001, output="x.usdc", preview=None, gif="x.gif", wind="sine",
+                             wind_options={"amplitude": 2.5, "frequency": 0.7},
+                             material={"youngs_modulus": 9e9, "damping_ratio": 0.08})
+    assert isinstance(s.duration, float)
+
+
+def test_the_options_table_covers_the_settings():
+    # Every BakeSettings field (but the wind's own table) can be written at the top level.
+    import dataclasses
+
+    names = {f.name.replace("_", "-") for f in dataclasses.fields(BakeSettings)}
+    assert names - set(TOP_LEVEL_OPTIONS) == {"wind", "wind-options", "material", "placement"}
+
+
+def test_settings_round_trip_through_to_dict(tmp_path):
+    s = BakeSettings(tree="abop_1_24a", seed=9, wind="gust", wind_options={"speed": 4.0, "start": 0.5},
+                     material={"density": 700.0}, placement={"node_budget": 50}, duration=1.5, preview=None)
+    again = settings_from_mapping(s.to_dict())
+    assert again == s
+
+
+def test_unknown_top_level_key_names_it_with_line_and_column(tmp_path):
+    with pytest.raises(ConfigError) as info:
+        from_text(tmp_path, 'tree = "honda_2_6a"\n\n  durration = 3\n')
+    e = info.value
+    assert (e.line, e.column) == (3, 3)
+    assert str(e).startswith(f"{tmp_path / 'bake.toml'}:3:3: unknown key 'durration'")
+    assert "duration" in str(e)  # the valid keys are listed
+
+
+def test_unknown_key_in_a_table(tmp_path):
+    with pytest.raises(ConfigError, match=r"bake.toml:4:1: unknown key 'youngs' in \[material\].*youngs-modulus"):
+        from_text(tmp_path, 'seed = 1\n\n[material]\nyoungs = 3e9\n')
+
+
+def test_wrong_type_and_range(tmp_path):
+    with pytest.raises(ConfigError, match=r"bake.toml:1:1: duration = 'long' has the wrong type"):
+        from_text(tmp_path, 'duration = "long"\n')
+    with pytest.raises(ConfigError, match=r"bake.toml:2:1: duration = -1.0 must be > 0"):
+        from_text(tmp_path, '\nduration = -1\n')
+    with pytest.raises(ConfigError, match=r"steps = 2.5 has the wrong type"):
+        from_text(tmp_path, 'steps = 2.5\n')
+    with pytest.raises(ConfigError, match=r"must be a number, not true/false"):
+        from_text(tmp_path, 'dt = true\n')
+    with pytest.raises(ConfigError, match=r"material.density = 'heavy' has the wrong type"):
+        from_text(tmp_path, '[material]\ndensity = "heavy"\n')
+    with pytest.raises(ConfigError, match=r"preview = true: give a file name"):
+        from_text(tmp_path, 'preview = true\n')
+
+
+def test_toml_syntax_error_has_its_place(tmp_path):
+    p = write(tmp_path, 'seed = 1\nduration = [1,\n')
+    with pytest.raises(ConfigError) as info:
+        load_config(p)
+    assert info.value.line >= 2 and str(info.value).startswith(f"{p}:")
+    assert "not valid TOML" in str(info.value)
+
+
+def test_rules_path_is_relative_to_the_config_file(tmp_path):
+    sub = tmp_path / "configs"
+    sub.mkdir()
+    p = sub / "b.toml"
+    p.write_text('tree = "my.rules"\n', encoding="utf-8")
+    data, raw = load_config(p)
+    s = settings_from_mapping(data, source=str(p), text=raw, folder=p.parent)
+    assert s.tree == str(sub / "my.rules")
+    # A preset name stays a name.
+    s = settings_from_mapping({"tree": "honda_2_6a"}, folder=sub)
+    assert s.tree == "honda_2_6a"
+
+
+def test_docstring_attributes_reads_units():
+    helps = docstring_attributes(Material)
+    assert helps["youngs_modulus"].endswith("[Pa].")
+    assert "[kg/m^3]" in helps["density"]
+
+
+# -- through the command line --------------------------------------------------------------------
+
+
+BASE = """
+tree = "honda_2_6a"
+steps = 4
+seed = 2
+duration = 0.25
+dt = 0.02
+output = "{out}"
+preview = false
+"""
+
+
+def test_flags_override_the_config(tmp_path, capsys):
+    from pxr import Usd
+
+    cfg = write(tmp_path, BASE.format(out=tmp_path / "a.usda"))
+    code = main(["bake", "--config", str(cfg), "--duration", "0.5", "-o", str(tmp_path / "b.usda"), "-q"])
+    assert code == EXIT_OK, capsys.readouterr().err
+    assert not (tmp_path / "a.usda").exists()
+    stage = Usd.Stage.Open(str(tmp_path / "b.usda"))
+    settings = dict(stage.GetRootLayer().customLayerData["treeswaySettings"])
+    assert settings["duration"] == 0.5 and settings["seed"] == 2 and settings["steps"] == 4
+    assert stage.GetEndTimeCode() == pytest.approx(12.0)
+
+
+def test_bake_config_twice_gives_the_same_file(tmp_path, capsys, monkeypatch):
+    # Same config (same seed), run twice: the same bytes (and so the same data).
+    text = BASE.format(out="tree.usda") + '\n[wind]\nkind = "turbulent"\nspeed = 9\ndirection = 45\n'
+    runs = []
+    for name in ("one", "two"):
+        folder = tmp_path / name
+        folder.mkdir()
+        write(folder, text)
+        monkeypatch.chdir(folder)
+        assert main(["bake", "--config", "bake.toml", "-q"]) == EXIT_OK, capsys.readouterr().err
+        runs.append((folder / "tree.usda").read_bytes())
+    assert runs[0] == runs[1]
+    # ... and a different seed gives a different motion.
+    monkeypatch.chdir(tmp_path / "two")
+    assert main(["bake", "--config", "bake.toml", "--seed", "3", "-q"]) == EXIT_OK
+    assert (tmp_path / "two" / "tree.usda").read_bytes() != runs[0]
+
+
+def test_bad_config_key_is_a_usage_error_with_its_place(tmp_path, capsys):
+    cfg = write(tmp_path, BASE.format(out=tmp_path / "a.usda") + "\n[wind]\nkind = \"gust\"\nspeeed = 3\n")
+    code = main(["bake", "--config", str(cfg)])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE
+    assert err.count("\n") == 1 and "speeed" in err and "valid" in err
+    assert not (tmp_path / "a.usda").exists()
+
+    cfg = write(tmp_path, "tree = 'honda_2_6a'\ncolour = 'green'\n", name="c.toml")
+    code = main(["grow", "--config", str(cfg), "-o", str(tmp_path / "t.json")])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE and f"{cfg}:2:1: unknown key 'colour'" in err
+
+
+def test_config_for_grow_and_simulate(tmp_path, capsys):
+    cfg = write(tmp_path, BASE.format(out="unused.usda") + '\n[wind]\nkind = "gust"\nspeed = 5\n')
+    tree = tmp_path / "t.json"
+    assert main(["grow", "-c", str(cfg), "-o", str(tree), "-q"]) == EXIT_OK
+    motion = tmp_path / "m.npz"
+    assert main(["simulate", str(tree), "-c", str(cfg), "-o", str(motion), "-q"]) == EXIT_OK
+    from sway.motion import Motion
+
+    m = Motion.load(motion)
+    assert m.frame_count == 7 and m.settings["wind"]["name"] == "gust" and m.settings["wind"]["speed"] == 5.0
+
+
+def test_missing_config_file(tmp_path, capsys):
+    code = main(["grow", "--config", str(tmp_path / "none.toml")])
+    assert code == EXIT_FAILED and "none.toml" in capsys.readouterr().err
