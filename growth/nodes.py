@@ -283,7 +283,7 @@ class NodePlacement:
             alone exceed it, the twig radius cutoff is raised until they fit; the remaining budget
             goes to the worst-fitting segments first.
         twig_radius_cutoff: a sub-branch whose base radius is below this carries no nodes and rides
-            on the node segment it grows from [m]; default R / 10.
+            on the node segment it grows from [m]; default R / 20.
         twig_length_cutoff: a sub-branch reaching less than this from its attachment point (longest
             path to a tip) rides likewise [m]; default S / 40.
     """
@@ -500,7 +500,7 @@ def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) 
     seg_max = placement.max_segment_length if placement.max_segment_length is not None else size / 10.0
     dev_max = placement.max_chord_deviation if placement.max_chord_deviation is not None else size / 100.0
     radius_cut = (
-        placement.twig_radius_cutoff if placement.twig_radius_cutoff is not None else float(radius[0]) / 10.0
+        placement.twig_radius_cutoff if placement.twig_radius_cutoff is not None else float(radius[0]) / 20.0
     )
     length_cut = placement.twig_length_cutoff if placement.twig_length_cutoff is not None else size / 40.0
     budget = placement.node_budget
