@@ -1311,4 +1311,4 @@ def load_rules(path: str | Path) -> LSystem:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"rule file not found: {str(p)!r}")
-    return parse_rules(p.read_text(encoding="utf-8"), source=str(p))
+    return parse_rules(p.read_text(encoding="utf-8-sig"), source=str(p))

@@ -328,6 +328,9 @@ def test_load_rules(tmp_path):
     ls = load_rules(path)
     assert isinstance(ls, LSystem)
     assert word_text(ls) == "ABB"
+    bom = tmp_path / "bom.rules"
+    bom.write_bytes("\ufeffaxiom: A\r\nA -> AB\r\n".encode("utf-8"))
+    assert format_word(derive(load_rules(bom), steps=1)) == "AB"
     with pytest.raises(FileNotFoundError, match="missing.rules"):
         load_rules(tmp_path / "missing.rules")
     bad = tmp_path / "bad.rules"
