@@ -857,7 +857,8 @@ def build_model(
         previous = math.inf
         for _ in range(40):
             trial = make(x_star, zeros, damping, omega1, reading)
-            resid = trial.internal_force(x0)
+            with np.errstate(all="ignore"):  # a failing solve shows as non-finite, reported below
+                resid = trial.internal_force(x0)
             rmax = float(np.abs(resid).max())
             if not np.isfinite(rmax):
                 break
@@ -871,6 +872,9 @@ def build_model(
             step = lu.solve(resid.reshape(-1)[free])
             flat = x_star.reshape(-1)
             flat[free] -= step
+            if not np.all(np.isfinite(flat)):
+                rmax = math.inf
+                break
         if not ok:
             raise SagFreeError(
                 f"build_model: the tree cannot carry its own weight near its grown shape (inverse statics "
@@ -878,7 +882,9 @@ def build_model(
                 f"thicker branches, or gravity=False / sag_free=False"
             )
     trial = make(x_star, zeros, damping, omega1, reading)
-    balance = -trial.internal_force(x0)
+    # the round-off residual at the grown shape; without sag-free it is the elastic part only, so
+    # gravity then pulls the tree down from its (stress-free) grown shape
+    balance = -(trial.internal_force(x0) if sag_free else trial.elastic_force(x0))
     balance[node_tree.node_fixed] = 0.0
     return make(x_star, balance, damping, omega1, reading)
 

@@ -15,92 +15,133 @@ import numpy as np
 
 from sway.model import ModelReading, SwayModel
 
-__all__ = ["internal_force_loop"]
+__all__ = ["ModelLoop", "internal_force_loop"]
 
 
-def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
-    length = math.sqrt(float(v @ v))
-    return v / length, length
+def _sub(p, q):
+    return (p[0] - q[0], p[1] - q[1], p[2] - q[2])
 
 
-def _rotate_min(a0: np.ndarray, a: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _dot(p, q) -> float:
+    return p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
+
+
+def _cross(p, q):
+    return (p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0])
+
+
+def _comb(*terms):
+    """Sum of scalar * vector terms: _comb((s1, v1), (s2, v2), ...)."""
+    x = y = z = 0.0
+    for s, v in terms:
+        x += s * v[0]
+        y += s * v[1]
+        z += s * v[2]
+    return (x, y, z)
+
+
+def _unit(v):
+    length = math.sqrt(_dot(v, v))
+    return (v[0] / length, v[1] / length, v[2] / length), length
+
+
+def _rotate_min(a0, a, v):
     """Minimal rotation taking unit a0 onto unit a, applied to v (Rodrigues, cross-product form)."""
-    c = float(a0 @ a)
-    w = np.cross(a0, a)
-    return c * v + np.cross(w, v) + (float(w @ v) / (1.0 + c)) * w
+    c = _dot(a0, a)
+    w = _cross(a0, a)
+    return _comb((c, v), (1.0, _cross(w, v)), (_dot(w, v) / (1.0 + c), w))
 
 
-def _rotate_min_gradient(a0: np.ndarray, a: np.ndarray, c0: np.ndarray, e: np.ndarray) -> np.ndarray:
+def _rotate_min_gradient(a0, a, c0, e):
     """Gradient with respect to a (unconstrained) of (R(a0 -> a) c0) . e, e held fixed."""
-    c = float(a0 @ a)
-    w = np.cross(a0, a)
-    wc0 = float(w @ c0)
-    we = float(w @ e)
+    c = _dot(a0, a)
+    w = _cross(a0, a)
+    wc0 = _dot(w, c0)
+    we = _dot(w, e)
     inv = 1.0 / (1.0 + c)
-    return (a0 * float(c0 @ e) + np.cross(np.cross(c0, e), a0)
-            + (np.cross(c0, a0) * we + np.cross(e, a0) * wc0) * inv - (wc0 * we * inv * inv) * a0)
+    return _comb((_dot(c0, e), a0), (1.0, _cross(_cross(c0, e), a0)), (we * inv, _cross(c0, a0)),
+                 (wc0 * inv, _cross(e, a0)), (-wc0 * we * inv * inv, a0))
+
+
+class ModelLoop:
+    """Per-node loop evaluation of one model's internal force (set-up once, then call)."""
+
+    def __init__(self, model: SwayModel) -> None:
+        self.model = model
+        n = model.node_count
+        parent = model.node_tree.node_parent
+        self.literal = model.reading is ModelReading.LITERAL
+        self.virtual = {n + j: tuple(model.virtual_position[j]) for j in range(len(model.virtual_node))}
+        neighbours: dict[int, list[int]] = {k: [] for k in range(n)}
+        for j, owner in enumerate(model.virtual_node):
+            neighbours[int(owner)].append(n + j)
+        for k in range(1, n):
+            neighbours[k].insert(0, int(parent[k]))
+        for k in range(1, n):
+            neighbours[int(parent[k])].append(k)
+        self.neighbours = neighbours
+        self.stiffness = {}  # (aligning, k, pulled) -> K
+        for (a, k, b), (k1, k2) in zip(model.pair_node.tolist(), model.pair_stiffness.tolist()):
+            self.stiffness[(a, k, b)] = k1
+            self.stiffness[(b, k, a)] = k2
+        free0 = {k: tuple(model.stress_free_position[k]) for k in range(n)}
+        free0.update(self.virtual)
+        self.rest_unit = {(k, i): _unit(_sub(free0[i], free0[k]))[0] for k in range(n) for i in neighbours[k]}
+        self.segment = {}  # (k, i) -> (K_dis, l0) of the segment joining them
+        for c in range(1, n):
+            kd, l0 = float(model.segment_stiffness[c]), float(model.segment_rest_length[c])
+            self.segment[(c, int(parent[c]))] = self.segment[(int(parent[c]), c)] = (kd, l0)
+        self.const = model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
+
+    def internal_force(self, position: np.ndarray) -> np.ndarray:
+        """Internal force (elastic + gravity + balance) [N], (N, 3), zero rows on fixed nodes."""
+        model = self.model
+        n = model.node_count
+        cur = {k: tuple(row) for k, row in enumerate(np.asarray(position, dtype=float).tolist())}
+        cur.update(self.virtual)
+        force = {k: [0.0, 0.0, 0.0] for k in cur}
+
+        def add(k, v, s=1.0):
+            f = force[k]
+            f[0] += s * v[0]
+            f[1] += s * v[1]
+            f[2] += s * v[2]
+
+        for k in range(n):
+            nbrs = self.neighbours[k]
+            for i in nbrs:
+                a, l_i = _unit(_sub(cur[i], cur[k]))
+                # distance force on the neighbour (each segment is visited from both ends)
+                if i < n:
+                    kd, l0 = self.segment[(k, i)]
+                    add(i, a, -kd * (l_i - l0))
+                a0 = self.rest_unit[(k, i)]
+                for j in nbrs:
+                    if j == i:
+                        continue
+                    kdir = self.stiffness[(i, k, j)]
+                    c0 = self.rest_unit[(k, j)]
+                    d_j = _sub(cur[j], cur[k])
+                    u, l_j = _unit(d_j)
+                    beta = _rotate_min(a0, a, c0)
+                    e = _comb((1.0, d_j), (-l_j, beta))  # p_j - (p_k + l_j beta)
+                    if self.literal:
+                        add(j, e, -kdir)  # pulled toward the target, no reaction
+                        continue
+                    f_j = _comb((-kdir, e), (kdir * _dot(beta, e), u))
+                    g = _rotate_min_gradient(a0, a, c0, e)
+                    g = _comb((1.0, g), (-_dot(a, g), a))
+                    s = kdir * l_j / l_i
+                    add(j, f_j)
+                    add(i, g, s)
+                    add(k, f_j, -1.0)
+                    add(k, g, -s)
+        out = np.array([force[k] for k in range(n)])
+        out += self.const
+        out[model.node_fixed] = 0.0
+        return out
 
 
 def internal_force_loop(model: SwayModel, position: np.ndarray) -> np.ndarray:
-    """The model's internal force (elastic + gravity + balance) by a per-node Python loop [N], (N, 3).
-
-    Args:
-        model: a built SwayModel (its reading, stiffnesses and stress-free shape are used).
-        position: node positions [m], shape (N, 3).
-    """
-    position = np.asarray(position, dtype=float)
-    n = model.node_count
-    parent = model.node_tree.node_parent
-    literal = model.reading is ModelReading.LITERAL
-    # positions of real and virtual nodes, current and stress-free
-    cur = {k: position[k] for k in range(n)}
-    free0 = {k: model.stress_free_position[k] for k in range(n)}
-    for j, owner in enumerate(model.virtual_node):
-        cur[n + j] = model.virtual_position[j]
-        free0[n + j] = model.virtual_position[j]
-    neighbours: dict[int, list[int]] = {k: [] for k in range(n)}
-    for j, owner in enumerate(model.virtual_node):
-        neighbours[int(owner)].append(n + j)
-    for k in range(1, n):
-        neighbours[k].insert(0, int(parent[k]))
-    for k in range(1, n):
-        neighbours[int(parent[k])].append(k)
-    stiffness = {}  # (aligning, k, pulled) -> K
-    for (a, k, b), (k1, k2) in zip(model.pair_node.tolist(), model.pair_stiffness.tolist()):
-        stiffness[(a, k, b)] = k1
-        stiffness[(b, k, a)] = k2
-
-    force = {k: np.zeros(3) for k in cur}
-    for k in range(n):
-        for i in neighbours[k]:
-            d_i = cur[i] - cur[k]
-            a, l_i = _unit(d_i)
-            # distance force on the neighbour (each segment is visited from both ends)
-            if i < n:
-                seg = i if i > k and parent[i] == k else k
-                l0 = model.segment_rest_length[seg]
-                force[i] += -model.segment_stiffness[seg] * (l_i - l0) * a
-            a0, _ = _unit(free0[i] - free0[k])
-            for j in neighbours[k]:
-                if j == i:
-                    continue
-                kdir = stiffness[(i, k, j)]
-                c0, _ = _unit(free0[j] - free0[k])
-                d_j = cur[j] - cur[k]
-                u, l_j = _unit(d_j)
-                beta = _rotate_min(a0, a, c0)
-                e = d_j - l_j * beta  # = p_j - (p_k + l_j beta): minus the pull toward the target
-                if literal:
-                    force[j] += -kdir * e
-                    continue
-                f_j = -kdir * (e - u * float(beta @ e))
-                g = _rotate_min_gradient(a0, a, c0, e)
-                g = g - a * float(a @ g)
-                f_i = (kdir * l_j / l_i) * g
-                force[j] += f_j
-                force[i] += f_i
-                force[k] -= f_i + f_j
-    out = np.array([force[k] for k in range(n)])
-    out += model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
-    out[model.node_fixed] = 0.0
-    return out
+    """The model's internal force by the per-node loop [N], (N, 3) (sets up a :class:`ModelLoop`)."""
+    return ModelLoop(model).internal_force(position)
