@@ -235,10 +235,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("input", metavar="MOTION", help="motion.npz from 'treesway simulate', or a baked .usda/.usdc/.usdz")
     p.add_argument("--output", "-o", default="preview.png", metavar="PNG", help="picture to write: .png or .gif (default preview.png)")
     p.add_argument("--gif", default=None, metavar="GIF", help="also write an animated GIF")
-    p.add_argument("--moments", type=_number("count", positive=True, integer=True), default=6, metavar="N",
-                   help="moments drawn side by side (default 6)")
-    p.add_argument("--exaggerate", type=_number("factor", positive=True), default=1.0, metavar="K",
-                   help="magnify the displacements of the side views (default 1: true scale)")
+    p.add_argument("--moments", type=_number("count", positive=True, integer=True), default=5, metavar="N",
+                   help="moments drawn side by side (default 5)")
+    p.add_argument("--exaggerate", type=_number("factor", positive=True), default=None, metavar="K",
+                   help="magnify the displacements of the side views; 1 = true scale (default: a sway under "
+                        "5%% of the tree's height is magnified up to 20 times, and the picture says so)")
     _add_common(p)
 
     p = sub.add_parser("presets", help="list the built-in presets", description="List the built-in presets.",
@@ -383,6 +384,7 @@ def _cmd_simulate(ns, say) -> int:
                                seed=s.seed, material=s.material or None, gravity=s.gravity, progress=bar)
     if not motion.ok:
         raise _RunFailed(f"the simulation diverged: {motion.message}; nothing was written")
+    motion = dataclasses.replace(motion, settings={**motion.settings, "tree": path.stem})
     motion.save(ns.output)
     say(_motion_line(motion, time.perf_counter() - t0, s))
     say(f"wrote {ns.output} ({_size(Path(ns.output))})")

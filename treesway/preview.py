@@ -29,6 +29,9 @@ _GROUND = "#7a8b5a"
 _MIN_LINE_WIDTH = 0.35  # [pt]; twigs thinner than this would vanish from the picture
 _MAX_GIF_FRAMES = 120
 _MAX_TIP_SCALE = 1000.0  # beyond this a magnified path shows round-off, not sway
+_MAX_EXAGGERATION = 20.0  # the side views magnify a small sway at most this much (and say so)
+_LEAF = "#6f9e3c"
+_MAX_TIP_PATHS = 80  # tip paths drawn in the top view (evenly chosen); more only clutter it
 
 
 @dataclass(frozen=True)
@@ -41,12 +44,14 @@ class PreviewReport:
             time drawn (GIF).
         max_tip_displacement: [m]; largest distance of any branch tip from its rest position.
         tip_scale: factor the tip paths of the top view are magnified by (1 for the GIF).
+        exaggeration: factor the side views magnify displacements by (1 = true scale).
     """
 
     path: Path
     moment_time: np.ndarray
     max_tip_displacement: float
     tip_scale: float
+    exaggeration: float = 1.0
 
 
 def _minimal_rotation(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -188,12 +193,45 @@ def _auto_tip_scale(span: float, max_tip: float) -> float:
     return 1.0
 
 
+def _auto_exaggeration(height: float, max_tip: float) -> float:
+    """Magnification that makes the largest tip sway about 5 % of the tree's height (1, 2, 5 steps).
+
+    A sway larger than that is drawn at true scale; the factor never exceeds ``_MAX_EXAGGERATION``.
+    """
+    if max_tip <= 0 or height <= 0:
+        return 1.0
+    raw = min(0.05 * height / max_tip, _MAX_EXAGGERATION)
+    if raw <= 1.0:
+        return 1.0
+    exp = np.floor(np.log10(raw))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10**exp <= raw:
+            return float(m * 10**exp)
+    return 1.0
+
+
+def _leaf_xy(tree: NodeTree, point_now: np.ndarray, coords) -> tuple[np.ndarray, np.ndarray]:
+    """2D leaf centres (carried by their skeleton point's displacement) and leaf sizes [m]."""
+    sk = tree.skeleton
+    if sk.leaf_count == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    moved = sk.leaf_position + (point_now[sk.leaf_point] - sk.point_position[sk.leaf_point])
+    return coords(moved), np.sqrt(sk.leaf_area)
+
+
+def _pt_per_m(ax) -> float:
+    fig = ax.figure
+    fig.canvas.draw()
+    x0, x1 = ax.get_xlim()
+    return ax.get_window_extent().width / (x1 - x0) * 72.0 / fig.dpi
+
+
 def render_preview(
     motion: Motion,
     path: str | os.PathLike,
     *,
-    moment_count: int = 6,
-    exaggerate: float = 1.0,
+    moment_count: int = 5,
+    exaggerate: float | None = None,
     tip_scale: float | None = None,
     width_inches: float = 12.0,
     dpi: int = 100,
@@ -204,8 +242,9 @@ def render_preview(
         motion: the sway to draw.
         path: output ``.png`` (written atomically).
         moment_count: number of moments side by side (evenly spaced over the motion).
-        exaggerate: factor applied to every displacement in the side views (1 = true scale; the
-            figure says when it is not 1).
+        exaggerate: factor applied to every displacement in the side views; 1 = true scale;
+            ``None`` magnifies a sway smaller than 5 % of the tree's height (at most 20 times) so it
+            shows. The figure's title says when the factor is not 1.
         tip_scale: magnification of the tip paths in the top view; ``None`` picks one so the paths
             are visible, and labels it.
         width_inches: largest figure width [in] (a slender tree gets a narrower figure).
@@ -215,8 +254,8 @@ def render_preview(
         A :class:`PreviewReport`.
     """
     _check_motion(motion)
-    if not (exaggerate > 0 and np.isfinite(exaggerate)):
-        raise ValueError(f"exaggerate must be a positive number, got {exaggerate!r}")
+    if exaggerate is not None and not (exaggerate > 0 and np.isfinite(exaggerate)):
+        raise ValueError(f"exaggerate must be a positive number or None, got {exaggerate!r}")
     if tip_scale is not None and not (tip_scale > 0 and np.isfinite(tip_scale)):
         raise ValueError(f"tip_scale must be a positive number or None, got {tip_scale!r}")
     target = Path(path)
@@ -242,6 +281,8 @@ def render_preview(
 
     # Geometry of every moment (displacements exaggerated for the side views only).
     rest_pts = tree.skeleton.point_position
+    if exaggerate is None:
+        exaggerate = _auto_exaggeration(float(np.ptp(rest_pts[:, 2])), max_tip)
     moment_pts = [
         skeleton_point_position(tree, rest + exaggerate * disp[f]) for f in frames
     ]
@@ -269,15 +310,19 @@ def render_preview(
     y_lo, y_hi = z_lo - 0.10 * height, z_hi + 0.09 * height
     y_range = y_hi - y_lo
     left, mid, right, top_m, bottom_m = 0.1, 0.45, 0.15, 0.45, 0.75
-    max_height = 6.0
+    max_height, min_top = 6.0, 2.4
     panel_h = (width_inches - left - mid - right) / (x_range / y_range + 1.0)
     panel_h = min(panel_h, max_height)
-    strip_in = panel_h * x_range / y_range
-    fig_w = left + strip_in + mid + panel_h + right
-    fig_h = top_m + panel_h + bottom_m
-    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
-    ax = fig.add_axes([left / fig_w, bottom_m / fig_h, strip_in / fig_w, panel_h / fig_h])
     top_side = 0.86 * panel_h
+    if top_side < min_top:  # a wide strip: keep the top view readable, the strip takes the rest
+        top_side = min_top
+        panel_h = min((width_inches - left - mid - right - top_side / 0.86) * y_range / x_range, max_height)
+    strip_in = panel_h * x_range / y_range
+    fig_w = left + strip_in + mid + top_side / 0.86 + right
+    fig_h = top_m + max(panel_h, top_side / 0.86) + bottom_m
+    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
+    strip_bottom = bottom_m + 0.5 * (max(panel_h, top_side / 0.86) - panel_h)  # centred beside the top view
+    ax = fig.add_axes([left / fig_w, strip_bottom / fig_h, strip_in / fig_w, panel_h / fig_h])
     ax_top = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m + 0.02 * panel_h) / fig_h,
                            top_side / fig_w, top_side / fig_h])
     cbar_ax = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m - 0.38) / fig_h,
@@ -291,6 +336,7 @@ def render_preview(
     ax.axis("off")
     ghost_segs, ghost_r = _segments(tree, rest_pts, side)
     collections = []
+    leaves = []
     for i, (f, pts) in enumerate(zip(frames, moment_pts)):
         dx = i * pitch
         g = ghost_segs.copy()
@@ -303,6 +349,10 @@ def render_preview(
         ax.add_collection(wood)
         collections.append((ghost, ghost_r))
         collections.append((wood, rad))
+        leaf_xy, leaf_size = _leaf_xy(tree, pts, side)
+        if leaf_xy.shape[0]:
+            leaves.append((ax.scatter(leaf_xy[:, 0] + dx, leaf_xy[:, 1], s=1.0, c=_LEAF, alpha=0.55,
+                                      linewidths=0, zorder=2.5), leaf_size))
         ax.text(
             dx + 0.5 * (h_lo + h_hi), z_lo - 0.05 * height, f"t = {motion.frame_time[f]:.2f} s",
             ha="center", va="top", fontsize=10, color="#333333", zorder=5,
@@ -332,11 +382,14 @@ def render_preview(
     from matplotlib.colors import Normalize
 
     norm = Normalize(vmin=float(motion.frame_time[0]), vmax=float(max(motion.frame_time[-1], motion.frame_time[0] + 1e-9)))
-    if tips.size and motion.frame_count > 1:
-        path_xy = rest[None, tips, :2] + scale * disp[:, tips, :2]  # (frames, tips, 2)
+    shown = tips
+    if shown.size > _MAX_TIP_PATHS:
+        shown = np.unique(tips[np.linspace(0, tips.size - 1, _MAX_TIP_PATHS).astype(int)])
+    if shown.size and motion.frame_count > 1:
+        path_xy = rest[None, shown, :2] + scale * disp[:, shown, :2]  # (frames, tips, 2)
         a = path_xy[:-1].transpose(1, 0, 2).reshape(-1, 2)
         b = path_xy[1:].transpose(1, 0, 2).reshape(-1, 2)
-        t_mid = np.tile(0.5 * (motion.frame_time[:-1] + motion.frame_time[1:]), tips.size)
+        t_mid = np.tile(0.5 * (motion.frame_time[:-1] + motion.frame_time[1:]), shown.size)
         paths = LineCollection(np.stack([a, b], axis=1), cmap=cm.viridis, norm=norm, linewidths=1.0, zorder=3)
         paths.set_array(t_mid)
         ax_top.add_collection(paths)
@@ -345,8 +398,10 @@ def render_preview(
         cbar.ax.tick_params(labelsize=7)
     else:
         cbar_ax.set_visible(False)
-    ax_top.plot(rest[tips, 0], rest[tips, 1], ".", color="#444444", ms=1.5, zorder=4)
+    ax_top.plot(rest[shown, 0], rest[shown, 1], ".", color="#444444", ms=1.5, zorder=4)
     label = "tip paths, from above" + (f"\n(sway ×{scale:g})" if scale != 1 else "")
+    if shown.size < tips.size:
+        label += f"\n{shown.size} of {tips.size} tips"
     ax_top.set_title(label, fontsize=9, color="#333333")
     # Scale bar of 1 m (or a tenth of the span for small trees).
     bar = 10 ** np.floor(np.log10(span / 2))
@@ -362,17 +417,22 @@ def render_preview(
     for coll, rad in collections:
         coll.set_linewidths(_line_widths(ax, rad))
     top_wood.set_linewidths(_line_widths(ax_top, top_r))
+    if leaves:
+        k = _pt_per_m(ax)
+        for sc, size in leaves:
+            sc.set_sizes(np.maximum(size * k, 1.2) ** 2)
 
     with atomic_output(target) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, facecolor="white")
-    return PreviewReport(path=target, moment_time=times, max_tip_displacement=max_tip, tip_scale=scale)
+    return PreviewReport(path=target, moment_time=times, max_tip_displacement=max_tip, tip_scale=scale,
+                         exaggeration=float(exaggerate))
 
 
 def render_gif(
     motion: Motion,
     path: str | os.PathLike,
     *,
-    exaggerate: float = 1.0,
+    exaggerate: float | None = None,
     height_pixels: int = 360,
     max_frames: int = _MAX_GIF_FRAMES,
 ) -> PreviewReport:
@@ -381,7 +441,8 @@ def render_gif(
     Args:
         motion: the sway to animate.
         path: output ``.gif`` (written atomically).
-        exaggerate: factor applied to every displacement (1 = true scale; the frame says otherwise).
+        exaggerate: factor applied to every displacement (1 = true scale; None = as
+            :func:`render_preview`); each frame says when it is not 1.
         height_pixels: picture height [px].
         max_frames: at most this many frames (every k-th frame is kept; the GIF still plays in
             real time).
@@ -390,8 +451,8 @@ def render_gif(
         A :class:`PreviewReport` (``moment_time`` = the times of the GIF's frames).
     """
     _check_motion(motion)
-    if not (exaggerate > 0 and np.isfinite(exaggerate)):
-        raise ValueError(f"exaggerate must be a positive number, got {exaggerate!r}")
+    if exaggerate is not None and not (exaggerate > 0 and np.isfinite(exaggerate)):
+        raise ValueError(f"exaggerate must be a positive number or None, got {exaggerate!r}")
     if int(max_frames) < 1:
         raise ValueError(f"max_frames must be >= 1, got {max_frames!r}")
     target = Path(path)
@@ -413,6 +474,10 @@ def render_gif(
     frames = np.arange(0, motion.frame_count, stride)
     h = sway_direction(motion)
     side = lambda p: np.stack([p @ h, p[:, 2]], axis=1)  # noqa: E731
+    tips = _tip_nodes(tree)
+    max_tip = float(np.linalg.norm(disp[:, tips], axis=2).max()) if tips.size else 0.0
+    if exaggerate is None:
+        exaggerate = _auto_exaggeration(float(np.ptp(tree.skeleton.point_position[:, 2])), max_tip)
     pts = [skeleton_point_position(tree, rest + exaggerate * disp[f]) for f in frames]
     all2 = np.concatenate([side(p) for p in [tree.skeleton.point_position, *pts]])
     r_max = float(tree.skeleton.point_radius.max())
@@ -443,11 +508,18 @@ def render_gif(
     label = ax.text(0.03, 0.97, "", transform=ax.transAxes, ha="left", va="top", fontsize=9, color="#333333")
     widths = _line_widths(ax, ghost_r)
     ghost.set_linewidths(widths)
+    leaf_xy, leaf_size = _leaf_xy(tree, tree.skeleton.point_position, side)
+    leaf_sc = None
+    if leaf_xy.shape[0]:
+        leaf_sc = ax.scatter(leaf_xy[:, 0], leaf_xy[:, 1], s=np.maximum(leaf_size * _pt_per_m(ax), 1.2) ** 2,
+                             c=_LEAF, alpha=0.55, linewidths=0, zorder=2.5)
     images = []
     for f, p in zip(frames, pts):
         segs, rad = _segments(tree, p, side)
         wood.set_segments(segs)
         wood.set_linewidths(_line_widths_fast(widths, ghost_r, rad))
+        if leaf_sc is not None:
+            leaf_sc.set_offsets(_leaf_xy(tree, p, side)[0])
         text = f"t = {motion.frame_time[f]:.2f} s"
         if exaggerate != 1:
             text += f"  (sway ×{exaggerate:g})"
@@ -460,11 +532,8 @@ def render_gif(
     images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=max(duration_ms, 20), loop=0)
     with atomic_output(target) as tmp:
         tmp.write_bytes(buf.getvalue())
-    max_tip = 0.0
-    tips = _tip_nodes(tree)
-    if tips.size:
-        max_tip = float(np.linalg.norm(disp[:, tips], axis=2).max())
-    return PreviewReport(path=target, moment_time=motion.frame_time[frames], max_tip_displacement=max_tip, tip_scale=1.0)
+    return PreviewReport(path=target, moment_time=motion.frame_time[frames], max_tip_displacement=max_tip,
+                         tip_scale=1.0, exaggeration=float(exaggerate))
 
 
 def _line_widths_fast(ref_width: np.ndarray, ref_radius: np.ndarray, radius: np.ndarray) -> np.ndarray:
