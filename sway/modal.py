@@ -1,0 +1,457 @@
+"""Reduced modal integrator: keep only the modes a scene can show, each advanced exactly (no step limit).
+
+:class:`IntegratorModal` is built from the node model's *own* linearisation at rest: the stiffness
+``K = -dF/dx`` of :meth:`sway.model.SwayModel.stiffness_matrix` and the lumped node masses ``M``, so
+it is a reduced version of exactly what the user simulates (not of a different beam model). It
+solves ``K phi = omega^2 M phi`` (dense ``eigh`` for small trees, sparse shift-invert ``eigsh``
+for large ones), keeps
+
+- modes at or below the cutoff: ``cutoff_frequency`` [Hz], or the Nyquist frequency
+  ``frame_rate / 2`` of the frames the scene shows (higher modes cannot be seen, only aliased);
+- at most ``mode_count`` modes;
+- if a ``tolerance`` [m] and a ``wind`` are given, only modes whose peak displacement under that
+  wind (a trial run of every candidate mode under the drag load at rest) reaches the tolerance;
+
+and integrates each kept modal coordinate as a damped oscillator, exactly, under the generalised
+load held linear in time over the step (:class:`sway.beam.ModalOscillators`). Any step is stable:
+:meth:`IntegratorModal.stable_step` is ``inf``; ``simulate`` takes one step per frame.
+
+Per step: the wind is sampled at the rest positions at the step's start and end; the drag
+``model.drag_force(x, v, wind)`` is evaluated on the current (reconstructed) positions and
+velocities, so the aerodynamic damping of relative velocity is kept (lagged by one step); the
+node damping ``K_air`` is projected onto the modes (exactly diagonal when ``K_air`` is
+proportional to the node mass, else its diagonal is kept and the neglected off-diagonal part is
+reported in :attr:`IntegratorModal.damping_coupling`).
+
+Where it is wrong:
+
+- it is linear about the rest state: large deflections (a tip moving by more than a few percent of
+  the branch length), geometric stiffening and the node model's length constraint are not
+  represented; stretch is exactly linear;
+- drag is nonlinear in the wind, and the wind is sampled at the rest positions (a branch that has
+  swung far sees the wind of where it stood); the state feedback into the load is one step late,
+  which at a frame step slightly under-damps strongly drag-damped twigs;
+- dropped modes are simply absent: their (small, quasi-static) share of the deflection is lost
+  (no static correction), so the tolerance selection is what bounds that error;
+- the literal reading of the paper has no real modes (its rest stiffness is not symmetric):
+  building a modal integrator from it raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
+
+from sway.beam import ModalOscillators
+from sway.integrate import register_integrator
+
+__all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
+
+#: Above this many free degrees of freedom the eigen-solve goes sparse (shift-invert).
+DENSE_DOF_LIMIT = 600
+
+
+@dataclass(frozen=True, eq=False)
+class NodeModes:
+    """Natural modes of a node model's linearisation at rest, lowest first.
+
+    Attributes:
+        frequency: [Hz], shape (mode_count,).
+        omega: [rad/s], shape (mode_count,).
+        node_shape: mass-normalised shapes, shape (mode_count, node_count, 3): for every mode
+            ``sum_n m_n |phi_n|^2 = 1``; zero at fixed nodes.
+        complete: True when these are all the modes of the model (every free degree of freedom).
+    """
+
+    frequency: np.ndarray
+    omega: np.ndarray
+    node_shape: np.ndarray
+    complete: bool
+
+    @property
+    def mode_count(self) -> int:
+        return int(self.frequency.shape[0])
+
+
+def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.ndarray]:
+    """Free DOF indices, stiffness over them, and their masses (symmetry checked)."""
+    n = int(model.node_count)
+    k = scipy.sparse.csr_matrix(model.stiffness_matrix())
+    if k.shape != (3 * n, 3 * n):
+        raise ValueError(f"model.stiffness_matrix() must be (3N, 3N) = ({3 * n}, {3 * n}), got {k.shape}")
+    free_node = ~np.asarray(model.node_fixed, dtype=bool)
+    free = np.flatnonzero(np.repeat(free_node, 3))
+    kf = k[free][:, free]
+    scale = abs(kf).max()
+    asym = abs(kf - kf.T).max() / scale if scale > 0 else 0.0
+    if not asym < 1e-7:
+        reading = getattr(model, "reading", None)
+        raise ValueError(
+            f"the modal method needs a symmetric rest stiffness, but this model's is asymmetric "
+            f"(max |K - K^T| / max |K| = {asym:.3g}, reading {getattr(reading, 'value', reading)!r}); the "
+            f"literal reading has no real modes: use the balanced reading or another integrator"
+        )
+    kf = (0.5 * (kf + kf.T)).tocsr()
+    mass = np.repeat(np.asarray(model.node_mass, dtype=float), 3)[free]
+    if np.any(~(mass > 0)):
+        raise ValueError("the modal method needs a positive mass on every free node")
+    return free, kf, mass
+
+
+def node_model_modes(
+    model: Any, *, max_frequency: float | None = None, count: int | None = None
+) -> NodeModes:
+    """Modes of ``K phi = omega^2 M phi`` for a node model's rest linearisation.
+
+    Args:
+        model: a :class:`sway.model.SwayModel` (balanced reading).
+        max_frequency: [Hz]; return only modes at or below it.
+        count: return at most this many (lowest) modes.
+
+    Returns:
+        NodeModes, lowest first.
+
+    Raises:
+        ValueError: the rest stiffness is not symmetric (literal reading), has a negative
+            eigenvalue, or neither a cutoff nor a count is given for a model too large for a
+            dense solve.
+    """
+    if max_frequency is not None and not (max_frequency > 0 and math.isfinite(max_frequency)):
+        raise ValueError(f"max_frequency must be a positive frequency in Hz, got {max_frequency!r}")
+    if count is not None and (isinstance(count, bool) or int(count) != count or count < 1):
+        raise ValueError(f"count must be an integer >= 1, got {count!r}")
+    free, kf, mass = _free_system(model)
+    ndof = free.size
+    inv_sqrt_m = 1.0 / np.sqrt(mass)
+    # Standard symmetric form A = M^-1/2 K M^-1/2 (M is diagonal).
+    a = (scipy.sparse.diags(inv_sqrt_m) @ kf @ scipy.sparse.diags(inv_sqrt_m)).tocsc()
+    if ndof <= DENSE_DOF_LIMIT:
+        w2, vec = scipy.linalg.eigh(a.toarray())
+        complete = True
+    else:
+        if max_frequency is None and count is None:
+            raise ValueError(
+                f"a model with {ndof} free degrees of freedom needs a cutoff (max_frequency or frame rate) "
+                f"or a mode count for the modal method"
+            )
+        w2, vec = _sliced_eigs(a, free, max_frequency, count)
+        complete = w2.size == ndof
+    if w2.size and w2[0] < -1e-9 * max(abs(w2).max(), 1.0):
+        raise ValueError(
+            f"the rest stiffness has a negative eigenvalue ({w2[0]:.3g} 1/s^2): the rest state is unstable, "
+            f"no modal model exists"
+        )
+    omega = np.sqrt(np.maximum(w2, 0.0))
+    freq = omega / (2 * math.pi)
+    keep = np.ones(freq.size, dtype=bool)
+    if max_frequency is not None:
+        keep &= freq <= max_frequency
+    if count is not None:
+        keep &= np.arange(freq.size) < count
+    if not keep.all():
+        complete = False
+    vec = vec[:, keep] * inv_sqrt_m[:, None]  # back to physical, M-orthonormal
+    n = int(model.node_count)
+    shape = np.zeros((vec.shape[1], 3 * n))
+    shape[:, free] = vec.T
+    return NodeModes(
+        frequency=freq[keep], omega=omega[keep], node_shape=shape.reshape(-1, n, 3), complete=complete
+    )
+
+
+def _eigen_count(a: scipy.sparse.csc_matrix, order: np.ndarray, lam: float) -> int:
+    """Number of eigenvalues of the symmetric ``a`` below ``lam`` (Sylvester's law of inertia).
+
+    ``a - lam I`` is factored without pivoting in ``order`` (leaves first: a tree's matrix then
+    eliminates with no fill-in), so U's diagonal is the D of ``L D L^T``; its negative entries
+    count the eigenvalues below ``lam``.
+    """
+    shifted = (a - lam * scipy.sparse.identity(a.shape[0], format="csc"))[order][:, order].tocsc()
+    lu = scipy.sparse.linalg.splu(shifted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                  options={"SymmetricMode": True})
+    return int(np.count_nonzero(lu.U.diagonal() < 0))
+
+
+def _sliced_eigs(
+    a: scipy.sparse.csc_matrix, free: np.ndarray, max_frequency: float | None, count: int | None,
+    *, slice_size: int = 60,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest eigenpairs of a large sparse symmetric ``a`` by spectrum slicing.
+
+    Eigenvalue counts (inertia) split ``[0, lambda_top]`` into slices of at most ``slice_size``
+    eigenvalues; each slice is solved by shift-invert Lanczos about its middle, which finds exactly
+    the slice's eigenvalues (they are the nearest to the shift). Much cheaper than one Krylov
+    space holding hundreds of vectors.
+    """
+    ndof = a.shape[0]
+    # leaves-first elimination order: reverse node order, xyz of a node together
+    node = free // 3
+    order = np.lexsort((free % 3, -node))
+    negative = _eigen_count(a, order, 0.0)
+    if negative:
+        raise ValueError(
+            f"the rest stiffness has {negative} negative eigenvalue(s): the rest state is unstable, "
+            f"no modal model exists"
+        )
+    if max_frequency is not None:
+        lam_top = (2 * math.pi * max_frequency) ** 2
+        total = _eigen_count(a, order, lam_top)
+        if count is not None and count < total:
+            total = int(count)
+            lam_top = None
+    else:
+        total, lam_top = int(count), None
+    total = min(total, ndof - 2)
+    if total <= 0:
+        return np.zeros(0), np.zeros((ndof, 0))
+    if lam_top is None:
+        # find an upper bound holding `total` eigenvalues by doubling from a Lanczos estimate
+        w = scipy.sparse.linalg.eigsh(a, k=1, sigma=0.0, which="LM", return_eigenvectors=False)
+        lam_top = max(float(w[0]), 1e-6) * 4.0
+        while _eigen_count(a, order, lam_top) < total:
+            lam_top *= 4.0
+    # slice boundaries by bisection on the count
+    edges = [0.0]
+    counts = [0]
+    goal_total = _eigen_count(a, order, lam_top)
+    while counts[-1] < min(goal_total, total):
+        lo, hi = edges[-1], lam_top
+        c_hi = goal_total
+        if c_hi - counts[-1] <= slice_size:
+            edges.append(hi)
+            counts.append(c_hi)
+            break
+        target = counts[-1] + slice_size
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            c = _eigen_count(a, order, mid)
+            if c > target:
+                hi, c_hi = mid, c
+            else:
+                lo = mid
+                if c >= target - slice_size // 3:
+                    break
+        edges.append(lo if lo > edges[-1] else hi)
+        counts.append(_eigen_count(a, order, edges[-1]))
+    values, vectors = [], []
+    for lo, hi, c0, c1 in zip(edges[:-1], edges[1:], counts[:-1], counts[1:]):
+        k = c1 - c0
+        if k <= 0:
+            continue
+        sigma = 0.5 * (lo + hi)
+        w, v = scipy.sparse.linalg.eigsh(a, k=min(k, ndof - 2), sigma=sigma, which="LM")
+        inside = (w >= lo * (1 - 1e-12)) & (w < hi)
+        values.append(w[inside])
+        vectors.append(v[:, inside])
+    w2 = np.concatenate(values)
+    vec = np.concatenate(vectors, axis=1)
+    order_w = np.argsort(w2)
+    w2, vec = w2[order_w][:total], vec[:, order_w][:, :total]
+    return w2, vec
+
+
+class IntegratorModal:
+    """Reduced modal integrator of a node model (see the module docstring for what it neglects).
+
+    Args:
+        model: a :class:`sway.model.SwayModel` (balanced reading).
+        cutoff_frequency: keep modes at or below this frequency [Hz].
+        frame_rate: frames per second the motion will be shown at [1/s]; without
+            ``cutoff_frequency`` the cutoff is its Nyquist frequency ``frame_rate / 2``.
+        mode_count: keep at most this many (lowest) modes.
+        tolerance: [m]; with ``wind``, drop modes whose peak displacement anywhere under that wind
+            stays below it.
+        wind: the wind used to size modes for ``tolerance`` (any object with ``velocity(t, x)``).
+        tolerance_duration: [s]; length of the trial run that sizes the modes (default 10 s or the
+            wind's stop plus 5 s).
+        dt: fixed step [s] (``None``: ``simulate`` takes one step per frame).
+
+    Attributes:
+        modes: the kept :class:`NodeModes`.
+        candidate_count: modes below the cutoff before the tolerance selection.
+        damping_coupling: largest off-diagonal |C_ij| / sqrt(C_ii C_jj) of the projected node
+            damping (0 when K_air is mass-proportional; that part is neglected).
+        selection: a plain-data note of what was kept and why.
+        candidate_peak: [m], peak displacement of each candidate mode in the tolerance trial run
+            (None without a tolerance).
+        dropped_peak: [m], those of the modes dropped for the tolerance.
+    """
+
+    name = "modal"
+    #: no step limit (the family's flag: False for unconditionally stable methods).
+    explicit = False
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        cutoff_frequency: float | None = None,
+        frame_rate: float | None = None,
+        mode_count: int | None = None,
+        tolerance: float | None = None,
+        wind: Any = None,
+        tolerance_duration: float | None = None,
+        dt: float | None = None,
+    ) -> None:
+        if frame_rate is not None and not (frame_rate > 0 and math.isfinite(frame_rate)):
+            raise ValueError(f"frame_rate must be > 0 frames/s, got {frame_rate!r}")
+        if cutoff_frequency is not None and not (cutoff_frequency > 0 and math.isfinite(cutoff_frequency)):
+            raise ValueError(f"cutoff_frequency must be > 0 Hz, got {cutoff_frequency!r}")
+        if tolerance is not None and not (tolerance > 0 and math.isfinite(tolerance)):
+            raise ValueError(f"tolerance must be > 0 m, got {tolerance!r}")
+        if tolerance is not None and wind is None:
+            raise ValueError("tolerance needs the wind to size the modes under (pass wind=...)")
+        if dt is not None and not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        self.model = model
+        self.dt = dt
+        cutoff = cutoff_frequency if cutoff_frequency is not None else (
+            0.5 * frame_rate if frame_rate is not None else None
+        )
+        self.cutoff_frequency = cutoff
+        modes = node_model_modes(model, max_frequency=cutoff, count=mode_count)
+        self.candidate_count = modes.mode_count
+        self.candidate_peak: np.ndarray | None = None
+        self.dropped_peak: np.ndarray = np.zeros(0)
+        n = int(model.node_count)
+        self._rest = np.array(model.rest_position, dtype=float)
+        self._mass3 = np.repeat(np.asarray(model.node_mass, dtype=float), 3)
+        rest_force = np.asarray(model.internal_force(self._rest), dtype=float).reshape(-1)
+        # The linearisation's constant term: zero for a sag-free rest state, else kept as a load.
+        self._rest_force = rest_force
+        self._damp3 = np.repeat(np.asarray(model.node_damping, dtype=float), 3)
+        note = {
+            "cutoff_frequency": cutoff,
+            "candidates": modes.mode_count,
+            "highest_candidate_hz": float(modes.frequency[-1]) if modes.mode_count else None,
+        }
+        if tolerance is not None and modes.mode_count:
+            peak = self._trial_peaks(modes, wind, tolerance_duration, frame_rate or 2.0 * (cutoff or 50.0))
+            keep = peak >= tolerance
+            self.candidate_peak = peak
+            self.dropped_peak = peak[~keep]
+            note["tolerance"] = tolerance
+            note["dropped_below_tolerance"] = int((~keep).sum())
+            note["largest_dropped_peak_m"] = float(peak[~keep].max()) if (~keep).any() else 0.0
+            modes = NodeModes(
+                frequency=modes.frequency[keep],
+                omega=modes.omega[keep],
+                node_shape=modes.node_shape[keep],
+                complete=modes.complete and bool(keep.all()),
+            )
+        if modes.mode_count == 0:
+            raise ValueError(
+                f"the modal method kept no mode (cutoff {cutoff!r} Hz, tolerance {tolerance!r} m): the lowest "
+                f"mode lies above the cutoff or moves less than the tolerance; raise the cutoff or lower the tolerance"
+            )
+        self.modes = modes
+        self._phi = modes.node_shape.reshape(modes.mode_count, 3 * n)  # (k, 3n)
+        self._phi_m = self._phi * self._mass3[None, :]  # projection: q = phi_m @ u
+        c = (self._phi * self._damp3[None, :]) @ self._phi.T
+        d = np.sqrt(np.maximum(np.diag(c), 1e-300))
+        off = np.abs(c) / d[:, None] / d[None, :]
+        np.fill_diagonal(off, 0.0)
+        self.damping_coupling = float(off.max()) if off.size else 0.0
+        zeta = np.diag(c) / (2.0 * np.maximum(modes.omega, 1e-12))
+        self._osc = ModalOscillators(modes.omega, zeta)
+        self._rest_load = self._phi @ self._rest_force
+        self._wind_cache: tuple[Any, float, np.ndarray] | None = None
+        note["kept"] = modes.mode_count
+        note["highest_kept_hz"] = float(modes.frequency[-1])
+        self.selection = note
+
+    def _trial_peaks(self, modes: NodeModes, wind: Any, duration: float | None, rate: float) -> np.ndarray:
+        """Peak displacement [m] of each candidate mode alone under the drag load at rest."""
+        if duration is None:
+            stop = getattr(wind, "stop", None)
+            duration = 10.0 if stop is None else float(stop) + 5.0
+        # Sample four times per period of the highest candidate, capped at 200 Hz: the oscillators
+        # are exact at any step, and modes far above the wind's content respond quasi-statically.
+        h = 1.0 / max(rate, min(4.0 * float(modes.frequency.max()), 200.0))
+        steps = max(2, int(math.ceil(duration / h)))
+        n = self._rest.shape[0]
+        phi = modes.node_shape.reshape(modes.mode_count, 3 * n)
+        zeta = ((phi * self._damp3[None, :]) * phi).sum(axis=1) / (2.0 * np.maximum(modes.omega, 1e-12))
+        osc = ModalOscillators(modes.omega, zeta)
+        zero = np.zeros_like(self._rest)
+        amp = np.linalg.norm(modes.node_shape, axis=2).max(axis=1)  # max node displacement per unit q
+        q = np.zeros(modes.mode_count)
+        qd = np.zeros(modes.mode_count)
+        peak = np.zeros(modes.mode_count)
+        f0 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(0.0, self._rest)).reshape(-1) + self._rest_force)
+        for i in range(steps):
+            t1 = (i + 1) * h
+            f1 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(t1, self._rest)).reshape(-1) + self._rest_force)
+            q, qd = osc.step(q, qd, f0, f1, h)
+            np.maximum(peak, np.abs(q), out=peak)
+            f0 = f1
+        return peak * amp
+
+    # -- the integrator interface ------------------------------------------------------------------
+
+    def stable_step(self) -> float:
+        """Largest stable step [s]: unbounded, every kept mode is advanced exactly."""
+        return math.inf
+
+    def to_dict(self) -> dict:
+        """The integrator's name and what it kept, as plain data (recorded in Motion.settings)."""
+        return {"name": self.name, "dt": self.dt, **self.selection}
+
+    def reset(self, state: Any = None) -> None:
+        """Forget the cached wind sample (call when a new run starts)."""
+        self._wind_cache = None
+
+    def _wind_at_rest(self, wind: Any, time: float) -> np.ndarray:
+        hit = self._wind_cache
+        if hit is not None and hit[0] is wind and hit[1] == time:
+            return hit[2]
+        w = np.asarray(wind.velocity(time, self._rest), dtype=float)
+        self._wind_cache = (wind, time, w)
+        return w
+
+    def modal_coordinates(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Project a state onto the kept modes: ``(q, q')``, each shape (mode_count,)."""
+        u = (np.asarray(state.position, dtype=float) - self._rest).reshape(-1)
+        v = np.asarray(state.velocity, dtype=float).reshape(-1)
+        return self._phi_m @ u, self._phi_m @ v
+
+    def step(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
+        """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (positions, velocities, time).
+
+        The state is projected onto the kept modes (exact for states this integrator produced;
+        any part outside them, e.g. an initial nudge of a dropped mode, is discarded).
+        """
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a positive finite step in seconds, got {dt!r}")
+        t0 = float(state_in.time)
+        t1 = t0 + float(dt)
+        x = np.asarray(state_in.position, dtype=float)
+        v = np.asarray(state_in.velocity, dtype=float)
+        q, qd = self.modal_coordinates(state_in)
+        w0 = self._wind_at_rest(wind, t0)
+        w1 = self._wind_at_rest(wind, t1)
+        f0 = self._phi @ np.asarray(self.model.drag_force(x, v, w0), dtype=float).reshape(-1) + self._rest_load
+        f1 = self._phi @ np.asarray(self.model.drag_force(x, v, w1), dtype=float).reshape(-1) + self._rest_load
+        q, qd = self._osc.step(q, qd, f0, f1, float(dt))
+        n = self._rest.shape[0]
+        _write_state(state_out, t1, self._rest + (q @ self._phi).reshape(n, 3), (qd @ self._phi).reshape(n, 3))
+
+
+def _write_state(state: Any, time: float, position: np.ndarray, velocity: np.ndarray) -> None:
+    """Write into a SwayState in place where its arrays allow it, else replace its fields."""
+    try:
+        state.position[...] = position
+        state.velocity[...] = velocity
+    except (ValueError, TypeError, AttributeError):
+        object.__setattr__(state, "position", position)
+        object.__setattr__(state, "velocity", velocity)
+    object.__setattr__(state, "time", time)
+
+
+register_integrator("modal", IntegratorModal)

@@ -1,0 +1,117 @@
+"""The reduced modal integrator against a converged run of the same linearised node model."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from growth.nodes import cantilever
+from sway.integrate import INTEGRATORS, simulate
+from sway.material import Material
+from sway.modal import IntegratorModal, node_model_modes
+from sway.model import build_model
+from sway.wind import WindGust
+
+MAT = Material(youngs_modulus=10e9, density=700.0)
+WIND = WindGust(speed=12.0, direction=(1.0, 0.3, 0.0), start=0.1, stop=1.6, ramp=0.8)
+
+
+@pytest.fixture(scope="module")
+def rod():
+    return build_model(cantilever(segment_count=8), MAT, gravity=False)
+
+
+def linear_reference(model, wind, duration, frame_rate):
+    """M u'' = F(rest) - K u - C u' + drag(x, u', wind(t, rest)): the modal method's own linearisation,
+    integrated by an adaptive 8th-order Runge-Kutta (DOP853) to tight tolerance."""
+    n = model.node_count
+    free = np.flatnonzero(np.repeat(~model.node_fixed, 3))
+    k = model.stiffness_matrix().tocsr()[free][:, free]
+    m = np.repeat(model.node_mass, 3)[free]
+    c = np.repeat(model.node_damping, 3)[free]
+    rest = model.rest_position
+    f_rest = model.internal_force(rest).reshape(-1)[free]
+
+    def rhs(t, y):
+        u, v = y[: free.size], y[free.size:]
+        vel = np.zeros(3 * n)
+        vel[free] = v
+        x = rest.reshape(-1).copy()
+        x[free] += u
+        drag = model.drag_force(x.reshape(n, 3), vel.reshape(n, 3), wind.velocity(t, rest)).reshape(-1)[free]
+        return np.concatenate([v, (f_rest - k @ u - c * v + drag) / m])
+
+    times = np.arange(int(round(duration * frame_rate)) + 1) / frame_rate
+    sol = solve_ivp(rhs, (0.0, times[-1]), np.zeros(2 * free.size), method="DOP853", t_eval=times,
+                    rtol=1e-8, atol=1e-11)
+    assert sol.success
+    u = np.zeros((times.size, 3 * n))
+    u[:, free] = sol.y[: free.size].T
+    return u.reshape(times.size, n, 3)
+
+
+def test_all_modes_match_the_linear_reference_within_one_percent(rod):
+    ref = linear_reference(rod, WIND, 2.5, 24.0)
+    integ = IntegratorModal(rod)  # no cutoff: every mode of the 8-node rod (24 of them)
+    assert integ.modes.complete and integ.modes.mode_count == 24
+    motion = simulate(rod, WIND, integrator=integ, duration=2.5, frame_rate=24.0)  # one step per frame
+    assert motion.ok and motion.settings["substeps_per_frame"] == 1
+    u = motion.displacement()
+    rms_err = math.sqrt(np.mean(np.sum((u - ref) ** 2, axis=2)))
+    rms_amp = math.sqrt(np.mean(np.sum(ref ** 2, axis=2)))
+    assert rms_amp > 1e-3  # the wind really bends it (mm), the comparison is not of zeros
+    assert rms_err < 0.01 * rms_amp
+    tip_err = np.abs(u[:, -1] - ref[:, -1]).max()
+    assert tip_err < 0.01 * np.abs(ref[:, -1]).max()
+
+
+def test_registered_and_runs_through_simulate(rod):
+    assert INTEGRATORS["modal"] is IntegratorModal
+    motion = simulate(rod, WIND, integrator="modal", integrator_options={"frame_rate": 24.0}, duration=1.0)
+    assert motion.ok and motion.frame_count == 25
+    assert motion.settings["integrator"]["kept"] == 2  # only the two (x, y) first bending modes < 12 Hz
+    assert np.all(np.isfinite(motion.frame_position))
+    assert IntegratorModal(rod, frame_rate=24.0).stable_step() == math.inf
+
+
+def test_nyquist_cutoff_keeps_only_visible_modes(rod):
+    full = node_model_modes(rod)
+    integ = IntegratorModal(rod, frame_rate=240.0)
+    assert np.all(integ.modes.frequency <= 120.0)
+    assert integ.modes.mode_count == int(np.sum(full.frequency <= 120.0))
+    np.testing.assert_allclose(integ.modes.frequency, full.frequency[: integ.modes.mode_count], rtol=1e-9)
+    with pytest.raises(ValueError, match="kept no mode"):
+        IntegratorModal(rod, cutoff_frequency=1.0)  # f1 is about 10 Hz
+
+
+def test_sparse_modes_agree_with_dense(monkeypatch):
+    model = build_model(cantilever(segment_count=40), MAT, gravity=False)
+    dense = node_model_modes(model, max_frequency=400.0)
+    import sway.modal
+
+    monkeypatch.setattr(sway.modal, "DENSE_DOF_LIMIT", 0)
+    sliced = node_model_modes(model, max_frequency=400.0)
+    assert sliced.mode_count == dense.mode_count >= 6
+    np.testing.assert_allclose(sliced.frequency, dense.frequency, rtol=1e-8)
+    counted = node_model_modes(model, count=5)
+    np.testing.assert_allclose(counted.frequency, dense.frequency[:5], rtol=1e-8)
+
+
+def test_tolerance_drops_small_modes_and_bounds_the_error(rod):
+    full = simulate(rod, WIND, integrator=IntegratorModal(rod), duration=3.0)
+    reduced_integ = IntegratorModal(rod, tolerance=2e-5, wind=WIND, tolerance_duration=3.0)
+    assert 0 < reduced_integ.modes.mode_count < 24
+    assert reduced_integ.dropped_peak.size > 0 and np.all(reduced_integ.dropped_peak < 2e-5)
+    reduced = simulate(rod, WIND, integrator=reduced_integ, duration=3.0)
+    err = np.linalg.norm(reduced.frame_position - full.frame_position, axis=2).max()
+    # Dropped modes are the only difference: their summed trial peaks bound it (plus drag feedback).
+    assert err <= 1.2 * reduced_integ.dropped_peak.sum() + 1e-12
+    with pytest.raises(ValueError, match="wind"):
+        IntegratorModal(rod, tolerance=1e-3)
+
+
+def test_literal_reading_has_no_modal_model():
+    literal = build_model(cantilever(segment_count=6), MAT, gravity=False, reading="literal")
+    with pytest.raises(ValueError, match="symmetric"):
+        IntegratorModal(literal)
