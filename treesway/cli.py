@@ -148,7 +148,7 @@ def _add_grow(p: argparse.ArgumentParser) -> None:
 def _add_simulate(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("simulation")
     g.add_argument("--wind", default=_S, metavar="KIND",
-                   help="wind: turbulent (default), gust, sine or calm")
+                   help="wind: turbulent (default, 7 m/s), gust, sine or calm")
     for flag, (_, typ, text) in _WIND_FLAGS.items():
         g.add_argument(flag, dest=f"wind.{_WIND_FLAGS[flag][0]}", type=typ, default=_S, metavar="X", help=text)
     g.add_argument("--reading", default=_S, metavar="NAME",
@@ -156,7 +156,7 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     g.add_argument("--integrator", default=_S, metavar="NAME",
                    help="time integrator: implicit (default), verlet, symplectic-euler, modal, ...")
     g.add_argument("--duration", "-t", type=_number("s", positive=True), default=_S, metavar="S",
-                   help="simulated time [s] (default 3)")
+                   help="simulated time [s] (default 4)")
     g.add_argument("--frame-rate", type=_number("1/s", positive=True), default=_S, metavar="FPS",
                    help="frames per second [1/s] (default 24)")
     g.add_argument("--dt", type=_number("s", positive=True), default=_S, metavar="S",
@@ -219,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bake", help="the whole pipeline: rules -> tree -> motion -> USD + preview",
                        description="Grow, simulate and bake a tree to time-sampled USD, next to a preview picture. "
                                    f"With no arguments: the built-in default tree ({DEFAULT_PRESET}) in a turbulent "
-                                   "wind, 3 s at 24 fps, to tree.usda and tree.png.",
+                                   "7 m/s wind, 4 s at 24 fps, to tree.usda and tree.png.",
                        epilog=_EPILOG)
     p.add_argument("source", metavar="RULES-OR-PRESET", nargs="?", default=_S,
                    help=f"preset name or .rules file (default {DEFAULT_PRESET})")

@@ -15,6 +15,7 @@ from pathlib import Path
 __all__ = [
     "ConfigError",
     "DEFAULT_PRESET",
+    "DEFAULT_WIND_OPTIONS",
     "BakeSettings",
     "TOP_LEVEL_OPTIONS",
     "SECTIONS",
@@ -26,6 +27,8 @@ __all__ = [
 
 # The built-in default tree of `treesway bake` (a preset name from growth.presets).
 DEFAULT_PRESET = "broadleaf"
+# The default wind's options: a moderate breeze (Beaufort 4 is 5.5-7.9 m/s), turbulent.
+DEFAULT_WIND_OPTIONS = {"speed": 7.0}
 
 
 class ConfigError(ValueError):
@@ -118,12 +121,12 @@ class BakeSettings:
     steps: int | None = None
     seed: int | None = None
     wind: str = "turbulent"
-    wind_options: dict = field(default_factory=dict)
+    wind_options: dict = field(default_factory=lambda: dict(DEFAULT_WIND_OPTIONS))
     material: dict = field(default_factory=dict)
     placement: dict = field(default_factory=dict)
     reading: str = "balanced"
     integrator: str = "implicit"
-    duration: float = 3.0
+    duration: float = 4.0
     frame_rate: float = 24.0
     dt: float | None = None
     gravity: bool = True

@@ -1,6 +1,6 @@
 """The treesway command: every subcommand's success path and bad input, exit codes, one-line errors."""
 
-import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +10,9 @@ from growth.presets import preset_description, preset_names
 from sway.motion import Motion, SwayStatus
 from treesway.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
 
-# A small, fast tree: Honda's monopodial tree after 4 steps (a few dozen nodes).
-SMALL = ["honda_2_6a", "--steps", "4"]
+# A small, fast tree: the sample sapling after 5 steps (a few dozen nodes, real size, flexible).
+SAPLING = Path(__file__).resolve().parents[2] / "samples" / "sapling.rules"
+SMALL = [str(SAPLING), "--steps", "5"]
 SHORT = ["--duration", "0.25", "--frame-rate", "24", "--dt", "0.02"]  # implicit: 3 steps a frame
 
 
@@ -174,7 +175,7 @@ def test_simulate_writes_a_motion(tmp_path, capsys, grown):
     assert np.all(np.isfinite(m.frame_position))
     # The wind blew toward +Y (90 degrees): the tips moved that way more than sideways.
     d = m.displacement()[-1]
-    assert d[:, 1].max() > 0 and np.abs(d[:, 1]).max() > np.abs(d[:, 0]).max()
+    assert d[:, 1].max() > 1e-3 and np.abs(d[:, 1]).max() > 5 * np.abs(d[:, 0]).max()
     assert "7 frames" in out
 
 
@@ -265,7 +266,7 @@ def test_bake_small_tree_writes_usd_with_settings_and_a_preview(tmp_path, capsys
 
     assert data["treeswayVersion"] == __version__
     settings = dict(data["treeswaySettings"])
-    assert settings["tree"] == "honda_2_6a" and settings["steps"] == 4 and settings["seed"] == 3
+    assert settings["tree"] == str(SAPLING) and settings["steps"] == 5 and settings["seed"] == 3
     assert settings["duration"] == 0.25 and settings["frame-rate"] == 24.0
     assert stage.GetEndTimeCode() - stage.GetStartTimeCode() == pytest.approx(6.0)
     run_record = dict(data["treeswayRun"])
