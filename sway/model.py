@@ -369,6 +369,12 @@ class SwayModel:
         scatter.sum_duplicates()
         w = self._work
         w["scatter"] = scatter
+        # one matvec for the three components: block diagonal over (x | y | z) of the columns
+        w["scatter3"] = sp.block_diag([scatter] * 3, format="csr")
+        rows_ext = n + v
+        w["lc3"] = np.concatenate([link_child + c * rows_ext for c in range(3)])
+        w["lp3"] = np.concatenate([link_parent + c * rows_ext for c in range(3)])
+        w["iab3"] = np.concatenate([ia + c * 2 * s for c in range(3)] + [ib + c * 2 * s for c in range(3)])
         w["link_child"] = link_child
         w["link_parent"] = link_parent
         w["ia"] = ia
@@ -393,6 +399,7 @@ class SwayModel:
         basis[3] = w["c0"]
         w["basis"] = basis
         w["coef"] = np.empty((2, 4, p))
+        w["gram"] = np.empty((2, 4, p))
         w["col"] = np.empty((3, 2 * p + n - 1))
         # (2, 3, P) view of the pair columns: [r, c] -> col[c, r P : (r + 1) P]
         w["col_pairs"] = w["col"][:, : 2 * p].reshape(3, 2, p).transpose(1, 0, 2)
@@ -402,20 +409,17 @@ class SwayModel:
         w["const"] = const
 
     def _link_units(self, position: np.ndarray) -> None:
-        """Fill the work buffers: link vectors, lengths and the +/- unit table."""
+        """Fill the work buffers: link vectors, lengths and the +/- unit table (few numpy calls: the
+        per-component index arrays are concatenated so that one ``take`` gathers all three)."""
         w = self._work
         n = self.node_count
         ext, link, unit, length = w["ext"], w["link"], w["unit"], w["length"]
         ext[:, :n] = position.T
-        lc, lp = w["link_child"], w["link_parent"]
-        s = length.shape[0]
-        for c in range(3):
-            row = ext[c]
-            np.subtract(row.take(lc), row.take(lp), out=link[c])
-        np.multiply(link[0], link[0], out=length)
-        length += link[1] * link[1]
-        length += link[2] * link[2]
+        flat = ext.reshape(-1)
+        np.subtract(flat.take(w["lc3"]), flat.take(w["lp3"]), out=link.reshape(-1))
+        np.einsum("cs,cs->s", link, link, out=length)
         np.sqrt(length, out=length)
+        s = length.shape[0]
         np.divide(link, length, out=unit[:, :s])
         np.negative(unit[:, :s], out=unit[:, s:])
 
@@ -435,36 +439,28 @@ class SwayModel:
         p = self.pair_count
         self._link_units(position)
         unit, length, col = w["unit"], w["length"], w["col"]
-        ia, ib = w["ia"], w["ib"]
         basis = w["basis"]  # (4, 3, P): a, u, a0, c0
-        a, u = basis[0], basis[1]
-        for c in range(3):
-            row = unit[c]
-            row.take(ia, out=a[c])
-            row.take(ib, out=u[c])
+        unit.reshape(-1).take(w["iab3"], out=basis[:2].reshape(-1))  # a and u in one gather
         la = length.take(w["la_index"])
         lb = length.take(w["lb_index"])
-        fa, fb = _pair_coefficients(*_pair_scalars(a, u, basis[2], basis[3]), la, lb, w["alpha"], w["k1"],
-                                    w["k2"], self.reading is ModelReading.LITERAL)
+        gram = w["gram"]  # (2, 4, P): dots of a and u with a, u, a0, c0 (one einsum)
+        np.einsum("icp,jcp->ijp", basis[:2], basis, out=gram)
+        fa, fb = _pair_coefficients(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb, w["alpha"],
+                                    w["k1"], w["k2"], self.reading is ModelReading.LITERAL)
         coef = w["coef"]  # (2, 4, P)
-        for j in range(4):
-            coef[0, j] = fa[j]
-            coef[1, j] = fb[j]
+        coef[0] = fa
+        coef[1] = fb
         # F_a, F_b = coefficients . basis, written straight into the scatter columns
         np.einsum("rjp,jcp->rcp", coef, basis, out=w["col_pairs"])
         # segments: F_child = -K_dis (l - l0) unit
         s_real = n - 1
         tmp = w["tmp"][:s_real]
-        np.subtract(length[:s_real], w["seg_l0"], out=tmp)
+        np.subtract(w["seg_l0"], length[:s_real], out=tmp)
         tmp *= w["seg_k"]
-        np.negative(tmp, out=tmp)
-        for c in range(3):
-            np.multiply(tmp, unit[c, :s_real], out=col[c, 2 * p:])
+        np.multiply(tmp, unit[:, :s_real], out=col[:, 2 * p:])
         if out is None:
             out = np.empty((n, 3))
-        scatter = w["scatter"]
-        for c in range(3):
-            out[:, c] = scatter @ col[c]
+        out.T[...] = (w["scatter3"] @ col.reshape(-1)).reshape(3, n)
         return out
 
     def internal_force(self, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
