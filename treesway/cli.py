@@ -108,6 +108,21 @@ def _plain_type(typ):
     return typ
 
 
+def _key_value(text: str) -> tuple[str, object]:
+    """``"mode-count=12"`` -> ``("mode_count", 12)``; the value is read as a TOML value (else text)."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return key.replace("-", "_"), parsed
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("general")
     g.add_argument("--quiet", "-q", action="store_true", default=_S, help="print nothing but errors (no progress bar)")
@@ -155,6 +170,10 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
                    help="node-model reading: balanced (default, conservative) or literal (the paper's; unstable)")
     g.add_argument("--integrator", default=_S, metavar="NAME",
                    help="time integrator: implicit (default), verlet, symplectic-euler, modal, ...")
+    g.add_argument("--integrator-option", dest="integrator_option", action="append", default=_S,
+                   metavar="KEY=VALUE", type=_key_value,
+                   help="an option of the integrator, e.g. mode-count=12 or cutoff-frequency=6 for modal "
+                        "(repeat for more)")
     g.add_argument("--duration", "-t", type=_number("s", positive=True), default=_S, metavar="S",
                    help="simulated time [s] (default 4)")
     g.add_argument("--frame-rate", type=_number("1/s", positive=True), default=_S, metavar="FPS",
@@ -270,6 +289,8 @@ def _mapping_from_namespace(ns: argparse.Namespace, keys: set[str]) -> dict:
             out[name.replace("_", "-")] = value
     if "wind" in vars(ns):
         out.setdefault("wind", {})["kind"] = ns.wind
+    if "integrator_option" in vars(ns):
+        out["integrator-options"] = dict(ns.integrator_option)
     if "source" in vars(ns):
         out["tree"] = ns.source
     return out
@@ -380,7 +401,7 @@ def _cmd_simulate(ns, say) -> int:
     t0 = time.perf_counter()
     with _progress(ns.quiet, _frame_count(s)) as bar:
         motion = simulate_tree(tree, wind=s.wind, wind_options=s.wind_options, reading=s.reading,
-                               integrator=s.integrator, duration=s.duration, frame_rate=s.frame_rate, dt=s.dt,
+                               integrator=s.integrator, integrator_options=s.integrator_options, duration=s.duration, frame_rate=s.frame_rate, dt=s.dt,
                                seed=s.seed, material=s.material or None, gravity=s.gravity, progress=bar)
     if not motion.ok:
         raise _RunFailed(f"the simulation diverged: {motion.message}; nothing was written")

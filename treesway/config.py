@@ -88,8 +88,9 @@ TOP_LEVEL_OPTIONS: dict[str, _Option] = {
     "gif": _Option((str, bool), "animated GIF of the sway to write, or false for none"),
 }
 
-# Tables of a config file: [wind] (kind + the wind's own options), [material], [placement].
-SECTIONS = ("wind", "material", "placement")
+# Tables of a config file: [wind] (kind + the wind's own options), [material], [placement],
+# [integrator-options] (keyword options of the chosen integrator, e.g. the modal method's mode-count).
+SECTIONS = ("wind", "material", "placement", "integrator-options")
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,7 @@ class BakeSettings:
         placement: ``growth.nodes.NodePlacement`` fields that differ from the defaults [m].
         reading: node-model reading name.
         integrator: integrator name.
+        integrator_options: keyword options of that integrator's constructor.
         duration: simulated time [s].
         frame_rate: frames per second [1/s].
         dt: fixed step [s] or None (automatic).
@@ -126,6 +128,7 @@ class BakeSettings:
     placement: dict = field(default_factory=dict)
     reading: str = "balanced"
     integrator: str = "implicit"
+    integrator_options: dict = field(default_factory=dict)
     duration: float = 4.0
     frame_rate: float = 24.0
     dt: float | None = None
@@ -390,7 +393,7 @@ def _section(key: str, table: dict, base: BakeSettings, cls, *, source: str, tex
         out["wind_options"] = options
         return out
     fields_ = section_fields(cls) if cls is not None else None
-    merged = dict(getattr(base, key))
+    merged = dict(getattr(base, _snake(key)))
     for raw, v in table.items():
         name = _snake(raw)
         place = _key_place(text, key, raw)
@@ -401,4 +404,4 @@ def _section(key: str, table: dict, base: BakeSettings, cls, *, source: str, tex
                                   source=source, line=place[0], column=place[1])
             v = _check_type(v, fields_[name][0], name=f"{key}.{_kebab(name)}", source=source, place=place)
         merged[name] = v
-    return {key: merged}
+    return {_snake(key): merged}

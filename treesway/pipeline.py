@@ -244,7 +244,8 @@ def simulate_tree(
     wind_options: dict | None = None,
     reading: str = "balanced",
     integrator: str = "implicit",
-    duration: float = 3.0,
+    integrator_options: dict | None = None,
+    duration: float = 4.0,
     frame_rate: float = 24.0,
     dt: float | None = None,
     seed: int | None = None,
@@ -260,6 +261,8 @@ def simulate_tree(
         wind_options: options of a named wind (see :func:`make_wind`).
         reading: node-model reading, ``"balanced"`` (default) or ``"literal"``.
         integrator: integrator name (``sway.integrate.INTEGRATORS``).
+        integrator_options: keyword options of the integrator (e.g. ``{"mode_count": 20}`` for
+            ``"modal"``); an integrator that takes ``frame_rate`` gets this run's unless given.
         duration: simulated time [s], > 0.
         frame_rate: frames per second [1/s], > 0.
         dt: fixed step [s], or None for the integrator's stable step.
@@ -290,9 +293,30 @@ def simulate_tree(
         raise ValueError(f"unknown model reading {reading!r}; valid readings: {valid}") from None
     if isinstance(wind, str):
         wind = make_wind(wind, wind_options, seed=seed)
+    options = _integrator_options(integrator, integrator_options, frame_rate=float(frame_rate))
     model = build_model(tree, make_material(material), reading=model_reading, gravity=bool(gravity))
-    return simulate(model, wind, integrator=integrator, duration=float(duration), frame_rate=float(frame_rate),
-                    dt=dt, progress=progress)
+    return simulate(model, wind, integrator=integrator, integrator_options=options or None,
+                    duration=float(duration), frame_rate=float(frame_rate), dt=dt, progress=progress)
+
+
+def _integrator_options(name: str, options: dict | None, *, frame_rate: float) -> dict:
+    """Check an integrator's options against its constructor; give it the frame rate if it takes one."""
+    from sway.integrate import integrator_class, integrator_names
+
+    try:
+        cls = integrator_class(name)
+    except (KeyError, ValueError):
+        raise ValueError(f"unknown integrator {name!r}; valid integrators: {', '.join(integrator_names())}") from None
+    opts = {k.replace("-", "_"): v for k, v in (options or {}).items()}
+    valid = {k: v for k, v in section_fields(cls).items() if k != "model"}
+    bad = [k for k in opts if k not in valid]
+    if bad:
+        raise ConfigError(f"integrator {name!r} takes no option {bad[0].replace('_', '-')!r} "
+                          f"(valid: {', '.join(k.replace('_', '-') for k in valid) or 'none'})",
+                          source="integrator-options")
+    if "frame_rate" in valid and "frame_rate" not in opts:
+        opts["frame_rate"] = frame_rate
+    return opts
 
 
 def _register_optional_integrators() -> None:
@@ -368,6 +392,7 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -
         wind_options=settings.wind_options,
         reading=settings.reading,
         integrator=settings.integrator,
+        integrator_options=settings.integrator_options,
         duration=settings.duration,
         frame_rate=settings.frame_rate,
         dt=settings.dt,
