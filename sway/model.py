@@ -94,6 +94,9 @@ class AxialMode(str, Enum):
 
     PHYSICAL = "physical"  # EA / l: explicit steps ~ l / sqrt(E/rho)
     SOFTENED = "softened"  # min(EA/l, axial_softening * 16 EI / l^3): bending-limited steps
+    # softened springs plus the length constraint SwayModel.project_lengths, which the integrator
+    # applies after each step (IntegratorX checks model.axial is AxialMode.INEXTENSIBLE)
+    INEXTENSIBLE = "inextensible"
 
 
 class SagFreeError(ValueError):
@@ -495,6 +498,45 @@ class SwayModel:
         out[self.node_fixed] = 0.0
         return out
 
+    def project_lengths(self, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Positions with every node segment at its grown length (the inextensible constraint).
+
+        Follow-the-leader projection, parents first and vectorised over each depth level:
+        ``p_n <- p_parent + l0_n (p_n - p_parent) / |p_n - p_parent|`` with the parent already
+        projected; fixed nodes stay where they are. An integrator that wants inextensible branches
+        calls it after each step (and corrects velocities as it sees fit); at the rest shape it
+        changes nothing but round-off.
+
+        Args:
+            position: [m], (N, 3).
+            out: optional (N, 3) array for the result (may be ``position`` itself).
+
+        Returns:
+            The projected positions [m], (N, 3).
+        """
+        position = self._check_position(position)
+        w = self._work
+        if "levels" not in w:
+            parent = self.node_tree.node_parent
+            depth = np.zeros(self.node_count, dtype=np.int64)
+            for k in range(1, self.node_count):
+                depth[k] = depth[parent[k]] + 1
+            levels = []
+            for d in range(1, int(depth.max()) + 1):
+                idx = np.flatnonzero((depth == d) & ~self.node_fixed)
+                if idx.size:
+                    levels.append((idx, parent[idx], self.node_tree.segment_length[idx][:, None]))
+            w["levels"] = levels
+        if out is None:
+            out = position.copy()
+        elif out is not position:
+            np.copyto(out, position)
+        for idx, par, l0 in w["levels"]:
+            base = out[par]
+            d = out[idx] - base
+            out[idx] = base + d * (l0 / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None])
+        return out
+
     def max_stretch(self, position: np.ndarray) -> float:
         """Largest relative stretch ``|l - l0| / l0`` of any node segment (l0 from the grown shape)."""
         position = self._check_position(position)
@@ -713,7 +755,7 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
         pair_stiffness = np.full((len(pairs_out), 2), float(direction_stiffness))
     seg_k = np.zeros(n)
     seg_k[1:] = seg_ea[1:] / seg_len[1:]
-    if axial is AxialMode.SOFTENED:
+    if axial in (AxialMode.SOFTENED, AxialMode.INEXTENSIBLE):
         seg_k[1:] = np.minimum(seg_k[1:], axial_softening * 16.0 * seg_ei[1:] / seg_len[1:] ** 3)
     return pair_node, pair_stiffness.reshape(-1, 2), seg_k, virtual_position, virtual_node
 
@@ -771,7 +813,8 @@ def build_model(
         node_tree: the simulation nodes (parents first, root fixed and clamped).
         material: wood, foliage and air properties (SI).
         reading: ``"balanced"`` (default) or ``"literal"`` (the paper's algorithm as written).
-        axial: ``"softened"`` (default) or ``"physical"`` distance stiffness.
+        axial: ``"softened"`` (default), ``"physical"`` (EA / l) or ``"inextensible"`` (softened springs
+            plus :meth:`SwayModel.project_lengths` as a constraint the integrator applies).
         axial_softening: factor of the softened cap ``16 EI / l^3`` (> 0).
         gravity: apply gravity ``(0, 0, -material.gravity)``.
         sag_free: with gravity, make the grown shape the equilibrium (inverse statics); if False

@@ -341,3 +341,16 @@ def test_axial_modes_and_stretch():
     pulled = tree.node_position.copy()
     pulled[1:] *= 1.01
     assert soft.max_stretch(pulled) == pytest.approx(0.01)
+
+
+def test_project_lengths_restores_every_segment_length():
+    m = build_model(tree29(), WOOD, axial="inextensible")
+    assert m.axial is AxialMode.INEXTENSIBLE
+    x = m.rest_position + 0.01 * np.random.default_rng(4).standard_normal((29, 3))
+    assert m.max_stretch(x) > 1e-2
+    y = m.project_lengths(x)
+    assert m.max_stretch(y) < 1e-12
+    assert np.array_equal(y[m.node_fixed], m.rest_position[m.node_fixed])
+    assert np.abs(m.project_lengths(m.rest_position) - m.rest_position).max() < 1e-15
+    z = x.copy()
+    assert m.project_lengths(z, out=z) is z and np.allclose(z, y)
