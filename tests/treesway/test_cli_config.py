@@ -65,11 +65,12 @@ def test_the_options_table_covers_the_settings():
     import dataclasses
 
     names = {f.name.replace("_", "-") for f in dataclasses.fields(BakeSettings)}
-    assert names - set(TOP_LEVEL_OPTIONS) == {"wind", "wind-options", "material", "placement"}
+    assert names - set(TOP_LEVEL_OPTIONS) == {"wind", "wind-options", "material", "placement", "integrator-options"}
 
 
 def test_settings_round_trip_through_to_dict(tmp_path):
     s = BakeSettings(tree="abop_1_24a", seed=9, wind="gust", wind_options={"speed": 4.0, "start": 0.5},
+                     integrator="modal", integrator_options={"mode_count": 8},
                      material={"density": 700.0}, placement={"node_budget": 50}, duration=1.5, preview=None)
     again = settings_from_mapping(s.to_dict())
     assert again == s
@@ -205,3 +206,20 @@ def test_config_for_grow_and_simulate(tmp_path, capsys):
 def test_missing_config_file(tmp_path, capsys):
     code = main(["grow", "--config", str(tmp_path / "none.toml")])
     assert code == EXIT_FAILED and "none.toml" in capsys.readouterr().err
+
+
+def test_integrator_options_from_config_and_flags(tmp_path, capsys):
+    from sway.motion import Motion
+
+    tree = tmp_path / "t.json"
+    sapling = str(__import__("pathlib").Path(__file__).resolve().parents[2] / "samples" / "sapling.rules")
+    assert main(["grow", sapling, "--steps", "5", "-o", str(tree), "-q"]) == EXIT_OK
+    cfg = write(tmp_path, 'integrator = "modal"\nduration = 0.25\n[integrator-options]\nmode-count = 3\n')
+    out = tmp_path / "m.npz"
+    assert main(["simulate", str(tree), "-c", str(cfg), "-o", str(out), "-q"]) == EXIT_OK, capsys.readouterr().err
+    assert Motion.load(out).settings["integrator"]["name"] == "modal"
+    code = main(["simulate", str(tree), "-c", str(cfg), "--integrator-option", "mode-cnt=2", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE and "mode-cnt" in err and "mode-count" in err
+    code = main(["simulate", str(tree), "--integrator-option", "oops", "-o", str(out)])
+    assert code == EXIT_USAGE and "KEY=VALUE" in capsys.readouterr().err
