@@ -350,7 +350,7 @@ def test_project_lengths_restores_every_segment_length():
     assert m.max_stretch(x) > 1e-2
     y = m.project_lengths(x)
     assert m.max_stretch(y) < 1e-12
-    assert np.array_equal(y[m.node_fixed], m.rest_position[m.node_fixed])
+    assert np.array_equal(y[m.node_fixed], x[m.node_fixed])  # fixed nodes are not moved
     assert np.abs(m.project_lengths(m.rest_position) - m.rest_position).max() < 1e-15
     z = x.copy()
     assert m.project_lengths(z, out=z) is z and np.allclose(z, y)
