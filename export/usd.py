@@ -73,6 +73,7 @@ __all__ = ["UpAxis", "UsdWriteReport", "USD_SUFFIXES", "write_usd", "build_stage
 
 USD_SUFFIXES = (".usda", ".usdc", ".usdz")
 ROOT_PATH = "/Tree"
+TUBE_SIDES = 8  # vertices per ring of the skinned branch mesh
 _FRAME_CHUNK = 16  # frames skinned at once when bounding the animated mesh (memory bound)
 _BARK_COLOR = (0.36, 0.25, 0.16)
 _LEAF_COLOR = (0.22, 0.45, 0.15)
@@ -238,13 +239,21 @@ def build_stage(
     frame_box_parts = []
     kept = anim.kept
     if mesh:
-        tube = tube_geometry(tree)
+        tube = tube_geometry(tree, sides=TUBE_SIDES)
         _write_skinned_mesh(
             stage, f"{ROOT_PATH}/Branches", skel, tube.point, tube.face.reshape(-1), np.full(tube.face.shape[0], 3),
             tube.joint_index, tube.joint_weight, _BARK_COLOR, double_sided=False,
         )
         geo_point_count = tube.point.shape[0]
-        frame_box_parts.append(_skinned_box(tree, frames, anim.delta, tube.point, tube.joint_index, tube.joint_weight))
+        # bound the tube by its skinned ring centres grown by the ring radius (a blend of rotations
+        # never lengthens a ring's offset), 1/sides of the work of skinning every vertex
+        ring = np.arange(0, tube.point.shape[0] - 2 * tube.chain_vertex_range.shape[0], TUBE_SIDES)
+        frame_box_parts.append(
+            _skinned_box(
+                tree, frames, anim.delta, tree.skeleton.point_position[tube.ring_point[ring]],
+                tube.joint_index[ring], tube.joint_weight[ring], tube.ring_radius[ring],
+            )
+        )
     leaf_count = 0
     if leaves and tree.skeleton.leaf_count:
         leaf = leaf_geometry(tree)
@@ -395,27 +404,31 @@ def _joint_animation(
         w_q[:, nodes] = quat_multiply(wp, lr)
         x_q[:, nodes] = xp + quat_rotate(wp, lt)
     animated = np.flatnonzero(~still)
-    kept = np.arange(f)
-    err = _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol)
-    if tol is not None and f > 2:
+    all_frames = np.arange(f)
+    kept = all_frames
+    if tol is None or f <= 2:
+        err = _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol, all_frames)
+    else:
+        # first with a cheap proxy (world positions and rotations interpolated directly), then with
+        # the exact error of USD's interpolation of the joint-local samples composed down the tree
+        def proxy(kept, frame):
+            i = np.clip(np.searchsorted(kept, frame, side="right") - 1, 0, kept.shape[0] - 2)
+            a, b = kept[i], kept[i + 1]
+            s = (time_code[frame] - time_code[a]) / (time_code[b] - time_code[a])
+            pos = frames[a] + s[:, None, None] * (frames[b] - frames[a])
+            e_pos = np.linalg.norm(pos - frames[frame], axis=-1).max(axis=1)
+            if angle_tol is None:
+                return e_pos, np.zeros(frame.shape[0])
+            rot = quat_slerp(q_target[a], q_target[b], np.broadcast_to(s[:, None], (frame.shape[0], n)))
+            return e_pos, quat_angle(rot, q_target[frame]).max(axis=1)
+
+        def exact(kept, frame):
+            return _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol, frame)
+
         kept = np.array([0, f - 1])
-        while True:
-            err_pos, err_ang = _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol)
-            score = err_pos / tol
-            if angle_tol is not None:
-                score = np.maximum(score, err_ang / angle_tol)
-            bad = score > 0.98
-            if not np.any(bad):
-                err = (err_pos, err_ang)
-                break
-            interval = np.searchsorted(kept, np.arange(f), side="right") - 1
-            masked = np.where(bad, score, -1.0)
-            worst = np.full(kept.shape[0], -1.0)
-            np.maximum.at(worst, interval, masked)
-            pick = (masked == worst[interval]) & bad
-            # one frame (the first of the worst) per violated interval
-            _, first = np.unique(interval[pick], return_index=True)
-            kept = np.union1d(kept, np.flatnonzero(pick)[first])
+        kept, _ = _reduce_samples(proxy, kept, f, tol * 0.9, None if angle_tol is None else angle_tol * 0.9)
+        kept, err = _reduce_samples(exact, kept, f, tol, angle_tol)
+        err[0][kept], err[1][kept] = exact(kept, kept)  # rounding at the samples themselves
     return _JointAnimation(
         rest_rotation=q_rest,
         rest_local_rotation=rest_lr,
@@ -429,6 +442,44 @@ def _joint_animation(
     )
 
 
+def _reduce_samples(error, kept, f, tol, angle_tol):
+    """Douglas-Peucker in time: keep the worst frame of every interval whose error is too large.
+
+    Args:
+        error: ``error(kept, frames) -> (position error, angle error)`` at the given frames.
+        kept: sorted frame indices kept so far (first and last at least).
+        f: frame count.
+        tol: [m]; angle_tol: [rad] or None.
+
+    Returns:
+        (kept frames, (position error, angle error) at every frame).
+    """
+    all_frames = np.arange(f)
+    err_pos = np.zeros(f)
+    err_ang = np.zeros(f)
+    dirty = all_frames  # frames whose bracketing samples changed since their error was found
+    while True:
+        e_pos, e_ang = error(kept, dirty)
+        err_pos[dirty] = e_pos
+        err_ang[dirty] = e_ang
+        err_pos[kept] = 0.0  # samples are exact up to float rounding (measured by the caller)
+        err_ang[kept] = 0.0
+        score = err_pos / tol
+        if angle_tol is not None:
+            score = np.maximum(score, err_ang / angle_tol)
+        bad = score > 0.98
+        if not np.any(bad):
+            return kept, (err_pos, err_ang)
+        interval = np.searchsorted(kept, all_frames, side="right") - 1
+        masked = np.where(bad, score, -1.0)
+        worst = np.full(kept.shape[0], -1.0)
+        np.maximum.at(worst, interval, masked)
+        pick = (masked == worst[interval]) & bad
+        split, first = np.unique(interval[pick], return_index=True)  # one frame per violated interval
+        kept = np.union1d(kept, np.flatnonzero(pick)[first])
+        dirty = np.flatnonzero(np.isin(interval, split) & ~np.isin(all_frames, kept))
+
+
 def _sign_continuous(q: np.ndarray) -> np.ndarray:
     """Flip quaternion signs along frames (axis 0) so consecutive samples are in one hemisphere."""
     if q.shape[0] < 2:
@@ -438,27 +489,23 @@ def _sign_continuous(q: np.ndarray) -> np.ndarray:
     return q * sign[..., None]
 
 
-def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol):
-    """Errors at every frame of the animation USD interpolates from the ``kept`` samples.
+def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol, frame):
+    """Errors at the given frames of the animation USD interpolates from the ``kept`` samples.
 
     Returns:
-        (position error [m], rotation error [rad]) per frame, each shape (F,): the largest over
+        (position error [m], rotation error [rad]), each shape (len(frame),): the largest over
         joints (compared with the simulated nodes) and curve points (linear in time).
     """
-    f = frames.shape[0]
-    frame = np.arange(f)
-    if kept.shape[0] == f:
-        a = b = frame
-        s = np.zeros(f)
-    else:
-        i = np.clip(np.searchsorted(kept, frame, side="right") - 1, 0, kept.shape[0] - 2)
-        a, b = kept[i], kept[i + 1]
-        s = (time_code - time_code[a]) / (time_code[b] - time_code[a])
-    rot = quat_slerp(lrot[a], lrot[b], np.broadcast_to(s[:, None], lrot.shape[:2]))
+    i = np.clip(np.searchsorted(kept, frame, side="right") - 1, 0, max(kept.shape[0] - 2, 0))
+    a = kept[i]
+    b = kept[np.minimum(i + 1, kept.shape[0] - 1)]
+    span = time_code[b] - time_code[a]
+    s = np.where(span > 0, (time_code[frame] - time_code[a]) / np.where(span > 0, span, 1.0), 0.0)
+    rot = quat_slerp(lrot[a], lrot[b], np.broadcast_to(s[:, None], (frame.shape[0], lrot.shape[1])))
     tr = ltr[a] + s[:, None, None] * (ltr[b] - ltr[a])
     w = np.empty_like(rot)
     x = np.empty_like(tr)
-    for depth, nodes in enumerate(levels):
+    for depth, nodes in enumerate(levels):  # compose down the tree as UsdSkel does
         if depth == 0:
             w[:, nodes] = rot[:, nodes]
             x[:, nodes] = tr[:, nodes]
@@ -466,10 +513,11 @@ def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, a
             wp = w[:, parent[nodes]]
             w[:, nodes] = quat_multiply(wp, rot[:, nodes])
             x[:, nodes] = x[:, parent[nodes]] + quat_rotate(wp, tr[:, nodes])
-    err_pos = np.linalg.norm(x - frames, axis=-1).max(axis=1)
+    target = frames[frame]
+    err_pos = np.linalg.norm(x - target, axis=-1).max(axis=1)
     curve = frames[a] + s[:, None, None] * (frames[b] - frames[a])
-    err_pos = np.maximum(err_pos, np.linalg.norm(curve - frames, axis=-1).max(axis=1))
-    err_ang = quat_angle(w, q_target).max(axis=1) if angle_tol is not None else np.zeros(f)
+    err_pos = np.maximum(err_pos, np.linalg.norm(curve - target, axis=-1).max(axis=1))
+    err_ang = quat_angle(w, q_target[frame]).max(axis=1) if angle_tol is not None else np.zeros(frame.shape[0])
     return err_pos, err_ang
 
 
@@ -522,13 +570,14 @@ def _write_skinned_mesh(stage, path, skel, point, face_index, face_count, joint_
     return mesh
 
 
-def _skinned_box(tree, frames, delta, point, joint_index, joint_weight) -> np.ndarray:
-    """Bounding box of skinned points at every frame, shape (F, 2, 3)."""
+def _skinned_box(tree, frames, delta, point, joint_index, joint_weight, pad=None) -> np.ndarray:
+    """Bounding box of skinned points (each grown by ``pad`` [m]) at every frame, shape (F, 2, 3)."""
     out = np.empty((frames.shape[0], 2, 3))
+    grow = 0.0 if pad is None else pad[:, None]
     for c in range(0, frames.shape[0], _FRAME_CHUNK):  # chunks of frames bound the memory
         posed = skin_points(point, joint_index, joint_weight, tree.node_position, frames[c : c + _FRAME_CHUNK], delta[c : c + _FRAME_CHUNK])
-        out[c : c + _FRAME_CHUNK, 0] = posed.min(axis=1)
-        out[c : c + _FRAME_CHUNK, 1] = posed.max(axis=1)
+        out[c : c + _FRAME_CHUNK, 0] = (posed - grow).min(axis=1)
+        out[c : c + _FRAME_CHUNK, 1] = (posed + grow).max(axis=1)
     return out
 
 
