@@ -338,3 +338,47 @@ def test_deep_chain_keeps_joint_positions_exact():
     assert skel_query.GetTopology().Validate()[0]
     for k in range(3):
         assert np.abs(joint_world_position(skel_query, k) - motion.frame_position[k]).max() < 1e-5
+
+
+@pytest.fixture(scope="module")
+def preset_motion():
+    from growth.lsystem import apply_homomorphism, derive
+    from growth.nodes import place_nodes
+    from growth.presets import load_preset
+    from growth.turtle import interpret
+
+    rules = load_preset("broadleaf")
+    word = apply_homomorphism(rules, derive(rules, rng=1), rng=1)
+    tree = place_nodes(interpret(word, rules.turtle))
+    return sway_motion(tree, frame_count=6, amplitude=0.03)
+
+
+def test_baked_preset_tree_validates_and_skins_like_the_formula(preset_motion, tmp_path):
+    tree = preset_motion.node_tree
+    assert tree.skeleton.leaf_count > 0 and tree.skeleton.point_count > tree.node_count  # riders, leaves
+    path = tmp_path / "broadleaf.usdc"
+    report = write_usd(path, preset_motion, metadata={"preset": "broadleaf"})
+    assert report.leaf_count == int(np.count_nonzero(tree.skeleton.leaf_area > 0))
+    stage = Usd.Stage.Open(str(path))
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    errors = [e for e in context.Validate(stage) if e.GetType() == UsdValidation.ValidationErrorType.Error]
+    assert not errors, [e.GetErrorAsString() for e in errors]
+    skel_query, skinning = skel_queries(stage)
+    assert skel_query.GetTopology().Validate()[0]
+    k = 4
+    assert np.abs(joint_world_position(skel_query, k) - preset_motion.frame_position[k]).max() < 1e-5
+    pts = skinned(stage, skel_query, skinning["/Tree/Branches"], k)
+    assert np.abs(pts - tube_mesh(tree, preset_motion.frame_position[k]).vertices).max() < 1e-5
+
+
+def test_single_frame_motion_exports_the_pose(coarse_motion):
+    from sway.motion import Motion
+
+    one = Motion(node_tree=coarse_motion.node_tree, frame_time=[0.5], frame_position=coarse_motion.frame_position[3:4],
+                 frame_rate=24.0)
+    for tol, allowed in ((None, 1e-5), (1e-3, 1e-3 + 1e-6)):
+        stage, report = baked(one, reduce_tolerance=tol)
+        assert report.sample_count == 1 and stage.GetStartTimeCode() == stage.GetEndTimeCode() == 12.0
+        skel_query, _ = skel_queries(stage)
+        err = np.linalg.norm(joint_world_position(skel_query, 12.0) - one.frame_position[0], axis=1).max()
+        assert err < allowed and err <= report.max_error + 1e-6
