@@ -289,26 +289,30 @@ class IntegratorImplicit(Integrator):
       slow sway modes keep their energy far better than with backward Euler). The first step, and
       any step whose input is not the previous output, uses backward Euler.
 
-    The Newton iteration solves for ``dv = v1 - v0`` with ``J = M + a C + a^2 K`` (``K`` the
-    model's stiffness matrix, ``C = -d(damping + drag)/dv``, per node 3x3 blocks found by central
-    differences of the model's damping and drag forces). The first iterate linearises ``f`` about
-    ``(x0, v0)`` (Baraff and Witkin's linearly implicit step): ``J dv = M (V - v0) + a f0 -
-    a K (X - x0 + a v0) + G``; each further iteration (``newton_iterations > 1``) evaluates the
-    true residual at the iterate and corrects with the same factorisation. The wind acts at the end
-    of the step (at its middle for the trapezoid), sampled at ``x0``.
-
-    The matrix is restricted to the moving nodes and ordered leaves first (reverse of the tree's
-    parents-first order), which eliminates a tree with almost no fill-in; SuperLU (``splu``)
-    factors it with that natural order.
+    Newton's method solves for ``v1``, starting from the predictor ``v1 = v0`` (``x1 = X + a v0``),
+    with ``J = M + a C + a^2 K`` (``K`` the model's stiffness matrix ``-dF/dx``, ``C =
+    -d(damping + drag)/dv`` as per-node 3x3 blocks by central differences of the model's damping
+    and drag forces), both evaluated *at the predictor*. Linearising at the predictor rather than at
+    ``x0`` (Baraff and Witkin's linearly implicit step) matters: a branch swinging through an angle
+    ``theta`` per step moves its nodes along tangents, which the linearisation at ``x0`` sees as a
+    stretch of order ``K_dis l theta^2`` of the stiff axial springs, a large spurious force that
+    damps the swing (we measured a peak tip deflection halved on the soft paper rod at 24 steps/s);
+    at the predictor the first Newton update already removes almost all of it. Further iterations
+    reuse the factorisation (a chord method) until the update is below ``newton_tolerance``. The
+    wind acts at the end of the step (at its middle for the trapezoid), sampled at ``x0``.
 
     Args:
         model: the SwayModel.
         method: ``"bdf2"`` (default), ``"trapezoid"`` or ``"backward-euler"``.
-        newton_iterations: Newton iterations per step (>= 1); 1 is the linearly implicit step.
-        newton_tolerance: stop iterating once the correction is below this [m/s] (max norm).
-        jacobian_update: re-evaluate the stiffness and damping Jacobians and refactor every this
-            many steps (>= 1); between updates the old factorisation is reused (with a step-size
-            change forcing an update).
+        newton_iterations: most Newton iterations per step (>= 1; default 2). One iteration from the
+            predictor leaves a velocity error O(dt^2) per step, i.e. a first-order method; the
+            second iteration restores second order for BDF2 and the trapezoid (a test measures
+            it). Each iteration re-linearises (full Newton) when ``jacobian_update`` is 1, and an
+            iteration that raises the residual is discarded.
+        newton_tolerance: stop iterating once the velocity update is below this [m/s] (max norm).
+        jacobian_update: re-evaluate the stiffness and damping Jacobians (at the step's predictor)
+            and refactor every this many steps (>= 1, default every step); between updates the old
+            factorisation is reused. A new step size forces a new factorisation.
         steps_per_period: accuracy, not stability: :meth:`suggested_step` (what :func:`simulate`
             uses when not given ``dt``) is the first natural period over this (> 0). At 20 steps
             per period BDF2's numerical damping ratio of that mode is about 0.6 % (backward Euler's
@@ -319,7 +323,7 @@ class IntegratorImplicit(Integrator):
     name = "implicit"
     explicit = False
 
-    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 1,
+    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 2,
                  newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
                  safety: float = 0.8) -> None:
         super().__init__(model, safety=safety)
@@ -351,6 +355,10 @@ class IntegratorImplicit(Integrator):
         self._lu: dict[float, Any] = {}
         self._history: tuple | None = None  # (time, dt, x_prev, v_prev, x_out copy)
         self.factorizations = 0  # how many times the matrix was factored (for benchmarks)
+        self.last_newton_iterations = 0
+        mass = np.asarray(model.node_mass, dtype=np.float64)
+        self._inv_sqrt_mass = np.where(mass > 0, 1.0 / np.sqrt(np.where(mass > 0, mass, 1.0)), 0.0)[:, None]
+        self.unconverged_steps = 0  # steps that used all newton_iterations without meeting the tolerance
 
     def suggested_step(self) -> float:
         """The first natural period over ``steps_per_period`` [s] (an accuracy limit; any step is stable)."""
@@ -431,49 +439,58 @@ class IntegratorImplicit(Integrator):
         v0 = np.array(state_in.velocity, dtype=np.float64) * self._free
         method = self.method
         hist = self._history
-        use_bdf2 = (method == ImplicitMethod.BDF2 and hist is not None and hist[0] == t0 and hist[1] == h
-                    and np.array_equal(hist[4], x0))
+        use_bdf2 = (method == ImplicitMethod.BDF2 and hist is not None and abs(hist[0] - t0) <= 1e-9 * (1.0 + abs(t0))
+                    and abs(hist[1] - h) <= 1e-12 * h and np.array_equal(hist[4], x0))
+        w = None
         if method == ImplicitMethod.TRAPEZOID:
             a = 0.5 * h
-            t_force = t0 + 0.5 * h
             X = x0 + a * v0
             V = v0
+            w = wind.velocity(t0 + 0.5 * h, x0)  # midpoint forcing for both ends (second order)
+            G = a * (self.model.internal_force(x0) + self._velocity_force(x0, v0, w))
         elif use_bdf2:
             a = 2.0 * h / 3.0
-            t_force = t0 + h
             X = (4.0 * x0 - hist[2]) / 3.0
             V = (4.0 * v0 - hist[3]) / 3.0
+            G = None
         else:  # backward Euler (also BDF2's start-up step)
             a = h
-            t_force = t0 + h
             X = x0
             V = v0
-        w = wind.velocity(t_force, x0)
-        f0 = self.model.internal_force(x0) + self._velocity_force(x0, v0, w)
-        G = a * f0 if method == ImplicitMethod.TRAPEZOID else None
-        if self._K is None or self._steps_since_update >= self.jacobian_update:
-            self._update_jacobian(x0, v0, w)
-        lu = self._factor(a)
+            G = None
+        if w is None:
+            w = wind.velocity(t0 + h, x0)
         mass = self._mass3.reshape(-1, 3)
-        # first (linearised) iterate
-        shift = X - x0 + a * v0
-        rhs = mass * (V - v0) + a * f0 - a * (self._K @ shift.reshape(-1)).reshape(-1, 3)
-        if G is not None:
-            rhs += G
-        rhs *= self._free
-        dv = self._solve(lu, rhs)
-        v1 = v0 + dv
-        for _ in range(self.newton_iterations - 1):
+        # Newton on v1 from the predictor v1 = v0, i.e. x1 = X + a v0: linearising there (not at x0)
+        # keeps the stiff axial springs of a swinging branch from seeing a spurious stretch.
+        v1 = v0.copy()
+        refresh = self._K is None or self._steps_since_update >= self.jacobian_update
+        converged = False
+        best = None  # (residual norm, v1) of the best iterate: extra iterations never make it worse
+        it = 0
+        for it in range(self.newton_iterations + 1):
             x1 = X + a * v1
-            f1 = self.model.internal_force(x1) + self._velocity_force(x1, v1, w)
-            res = mass * (v1 - V) - a * f1
+            res = mass * (v1 - V) - a * (self.model.internal_force(x1) + self._velocity_force(x1, v1, w))
             if G is not None:
                 res -= G
             res *= self._free
-            delta = self._solve(lu, -res)
-            v1 += delta
-            if np.abs(delta).max() <= self.newton_tolerance:
+            norm = float(np.linalg.norm(res * self._inv_sqrt_mass))
+            if it >= 2 and not norm < best[0]:
+                v1 = best[1]  # the update made things worse (or NaN): keep the best iterate
                 break
+            if it == self.newton_iterations or converged:
+                break
+            if it >= 1:
+                best = (norm, v1.copy())
+            if refresh:
+                self._update_jacobian(x1, v1, w)
+                refresh = self.jacobian_update == 1  # full Newton when refreshing every step
+            delta = self._solve(self._factor(a), -res)
+            v1 = v1 + delta
+            converged = bool(np.abs(delta).max() <= self.newton_tolerance)
+        self.last_newton_iterations = it
+        if not converged and self.newton_iterations > 1:
+            self.unconverged_steps += 1
         x1 = X + a * v1
         self._steps_since_update += 1
         if method == ImplicitMethod.BDF2:
@@ -481,7 +498,6 @@ class IntegratorImplicit(Integrator):
         state_out.position[...] = x1
         state_out.velocity[...] = v1
         state_out.time = t0 + h
-
 
 # -- registry ----------------------------------------------------------------------------------------
 
@@ -734,7 +750,7 @@ def simulate(
                 break
         if failure is not None:
             break
-        state_a.time = t_start + f * frame_interval  # keep frame times exact
+        state_a.time = t_start + f / frame_rate  # keep frame times exact
         x = state_a.position
         if not np.all(np.isfinite(x)):
             node = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
@@ -754,7 +770,7 @@ def simulate(
             progress(done, frame_total)
     settings["wall_time"] = _time.perf_counter() - started
 
-    frame_time = t_start + np.arange(done) * frame_interval
+    frame_time = t_start + np.arange(done) / frame_rate
     if failure is None:
         return Motion(node_tree=model.node_tree, frame_time=frame_time, frame_position=frames[:done],
                       frame_rate=frame_rate, status=SwayStatus.OK, max_stretch=max_stretch, settings=settings)
