@@ -66,10 +66,11 @@ from export.skinning import (
 )
 from export.tube import INFLUENCE_COUNT, branch_chains, leaf_geometry, tube_geometry
 from growth.atomic import atomic_output
-from growth.nodes import NodeTree
-from sway.motion import Motion
+from growth.nodes import NodeTree, node_tree_every_point
+from growth.skeleton import TreeSkeleton
+from sway.motion import Motion, SwayStatus
 
-__all__ = ["UpAxis", "UsdWriteReport", "USD_SUFFIXES", "write_usd", "build_stage"]
+__all__ = ["UpAxis", "UsdWriteReport", "USD_SUFFIXES", "write_usd", "build_stage", "read_motion"]
 
 USD_SUFFIXES = (".usda", ".usdc", ".usdz")
 ROOT_PATH = "/Tree"
@@ -333,6 +334,131 @@ def build_stage(
         bytes_saved=int(bytes_saved) if tol is not None else 0,
         max_error=float(anim.max_error),
     )
+
+
+def read_motion(path: str | os.PathLike) -> Motion:
+    """Read the node motion back from a USD file written by :func:`write_usd`.
+
+    The node positions of every frame are the skeleton's joint world positions as UsdSkel computes
+    them (interpolated where samples were reduced), sampled at every whole time code from the start
+    to the end time code (the frames as written). The file holds the nodes, not the fine skeleton,
+    so the returned NodeTree has one skeleton point per node (rider twigs are not in the file), with
+    radii from the curves' widths, branches from the curves and leaves from the leaf quads. Data of
+    a Y-up file is turned back to Z-up.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: the file is not a treesway bake (message names the file and what is missing).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"USD file {str(p)!r} does not exist")
+    try:
+        stage = Usd.Stage.Open(str(p))
+    except Exception as exc:  # pxr raises Tf.ErrorException for unreadable files
+        raise ValueError(f"{p}: not a readable USD file ({exc})") from None
+    root = UsdSkel.Root(stage.GetDefaultPrim()) if stage.GetDefaultPrim() else None
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath(f"{ROOT_PATH}/Skeleton"))
+    if not root or not skel:
+        raise ValueError(f"{p}: not a treesway bake (no SkelRoot {ROOT_PATH} with a Skeleton)")
+    cache = UsdSkel.Cache()
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    query = cache.GetSkelQuery(skel)
+    parent = np.array(query.GetTopology().GetParentIndices(), dtype=np.int64)
+    n = parent.shape[0]
+    if n < 2 or parent[0] != -1 or np.any(parent[1:] < 0) or np.any(parent[1:] >= np.arange(1, n)):
+        raise ValueError(f"{p}: skeleton joints are not one parents-first tree")
+    fps = float(stage.GetTimeCodesPerSecond())
+    start, end = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
+    time_code = np.arange(start, end + 0.5, 1.0)
+    xf_cache = UsdGeom.XformCache()
+    frames = np.empty((time_code.shape[0], n, 3))
+    for k, tc in enumerate(time_code):  # one UsdSkel call per frame
+        xf_cache.SetTime(Usd.TimeCode(float(tc)))
+        frames[k] = np.array(query.ComputeJointWorldTransforms(xf_cache))[:, 3, :3]
+    rest = np.array(skel.GetBindTransformsAttr().Get())[:, 3, :3]
+    turn = UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    back = _Y_UP.T  # Y-up -> Z-up
+    if turn:
+        frames = frames @ back.T
+        rest = rest @ back.T
+
+    radius = np.full(n, 1e-3)
+    branch = np.zeros(n, dtype=np.int64)
+    order = np.zeros(n, dtype=np.int64)
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"{ROOT_PATH}/Curves"))
+    if curves:
+        pts = np.array(curves.GetPointsAttr().Get(Usd.TimeCode(start)), dtype=np.float64)
+        if turn:
+            pts = pts @ back.T
+        node = _nearest(pts, frames[0])  # curve points are the node positions of each frame
+        widths = np.array(curves.GetWidthsAttr().Get(), dtype=np.float64)
+        if widths.shape[0] == node.shape[0]:
+            radius[node] = 0.5 * widths
+        counts = np.array(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
+        chain = np.repeat(np.arange(counts.shape[0]), counts)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        own = np.ones(node.shape[0], dtype=bool)
+        own[first[1:]] = False  # a chain's first vertex belongs to its parent's chain
+        if counts.shape[0] and node[0] == 0:
+            own[0] = True
+        branch[node[own]] = chain[own]
+        base_chain = branch[node[first]]
+        chain_order = np.zeros(counts.shape[0], dtype=np.int64)
+        for c in range(1, counts.shape[0]):  # chains come parents-first
+            chain_order[c] = chain_order[base_chain[c]] + 1 if base_chain[c] != c else 0
+        order = chain_order[branch]
+    leaf = {}
+    leaves = UsdGeom.Mesh(stage.GetPrimAtPath(f"{ROOT_PATH}/Leaves"))
+    if leaves:
+        quad = np.array(leaves.GetPointsAttr().Get(), dtype=np.float64).reshape(-1, 4, 3)
+        if turn:
+            quad = quad @ back.T
+        joint = np.array(UsdSkel.BindingAPI(leaves.GetPrim()).GetJointIndicesPrimvar().Get(), dtype=np.int64)
+        d1, d2 = quad[:, 2] - quad[:, 0], quad[:, 3] - quad[:, 1]
+        normal = np.cross(d1, d2)
+        area = 0.5 * np.linalg.norm(normal, axis=1)
+        leaf = dict(
+            leaf_point=joint.reshape(-1, 4)[:, 0],
+            leaf_position=quad.mean(axis=1),
+            leaf_normal=normal / np.maximum(2.0 * area, 1e-30)[:, None],
+            leaf_area=area,
+        )
+    skeleton = TreeSkeleton(
+        point_position=rest, point_parent=parent, point_radius=radius, point_branch=branch, point_order=order, **leaf
+    )
+    data = _from_vt(dict(stage.GetRootLayer().customLayerData))
+    info = data.pop("treeswayMotion", {}) if isinstance(data.get("treeswayMotion"), dict) else {}
+    status = info.get("status", "ok")
+    return Motion(
+        node_tree=node_tree_every_point(skeleton),
+        frame_time=time_code / fps,
+        frame_position=frames,
+        frame_rate=fps,
+        status=SwayStatus(status) if status in {s.value for s in SwayStatus} else SwayStatus.OK,
+        message=str(info.get("message", "")),
+        max_stretch=float(info.get("maxStretch", 0.0)),
+        settings=data,
+    )
+
+
+def _nearest(point: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Index of the nearest ``target`` row for every ``point`` row."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(target).query(point)[1].astype(np.int64)
+
+
+def _from_vt(value):
+    """customLayerData back to plain Python (Vt arrays to lists)."""
+    if isinstance(value, dict):
+        return {k: _from_vt(v) for k, v in value.items()}
+    if isinstance(value, (str, bool, int, float)):
+        return value
+    try:
+        return [_from_vt(v) for v in value]
+    except TypeError:
+        return str(value)
 
 
 # -- joints and their samples ----------------------------------------------------------------------

@@ -382,3 +382,37 @@ def test_single_frame_motion_exports_the_pose(coarse_motion):
         skel_query, _ = skel_queries(stage)
         err = np.linalg.norm(joint_world_position(skel_query, 12.0) - one.frame_position[0], axis=1).max()
         assert err < allowed and err <= report.max_error + 1e-6
+
+
+@pytest.mark.parametrize("suffix,up", [(".usdc", UpAxis.Z), (".usda", UpAxis.Y)])
+def test_read_motion_gives_back_the_node_motion(suffix, up, coarse_motion, tmp_path):
+    from export.usd import read_motion
+
+    path = tmp_path / f"tree{suffix}"
+    write_usd(path, coarse_motion, up_axis=up, metadata={"tree": "hand-built", "wind": "synthetic"})
+    back = read_motion(path)
+    tree = coarse_motion.node_tree
+    assert np.array_equal(back.node_tree.node_parent, tree.node_parent)
+    assert np.allclose(back.node_tree.node_position, tree.node_position, atol=1e-6)
+    assert np.allclose(back.node_tree.node_radius, tree.node_radius, rtol=1e-6)
+    assert np.allclose(back.frame_time, coarse_motion.frame_time) and back.frame_rate == coarse_motion.frame_rate
+    assert np.abs(back.frame_position - coarse_motion.frame_position).max() < 1e-5
+    assert back.node_tree.skeleton.leaf_count == tree.skeleton.leaf_count
+    assert np.allclose(back.node_tree.skeleton.leaf_area, tree.skeleton.leaf_area, rtol=1e-5)
+    assert back.settings["tree"] == "hand-built" and back.ok
+    # branches: the trunk is branch 0, and each lateral's nodes share one branch id
+    assert back.node_tree.skeleton.point_branch[0] == 0
+    assert len(set(back.node_tree.skeleton.point_branch.tolist())) == 4
+
+
+def test_read_motion_rejects_other_files(tmp_path):
+    from export.usd import read_motion
+
+    with pytest.raises(FileNotFoundError):
+        read_motion(tmp_path / "none.usda")
+    other = tmp_path / "other.usda"
+    stage = Usd.Stage.CreateNew(str(other))
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/X").GetPrim())
+    stage.Save()
+    with pytest.raises(ValueError, match="not a treesway bake"):
+        read_motion(other)
