@@ -512,6 +512,8 @@ def place_nodes(skeleton: TreeSkeleton, placement: NodePlacement | None = None) 
         # loosen: raise the radius cutoff to the smallest sub-branch radius that makes it fit
         candidates = np.unique(radius[graph.lateral])
         candidates = candidates[candidates >= radius_cut]
+        if candidates.size == 0:  # cannot happen: with every lateral a twig only the leader is left
+            raise ValueError(f"node_budget {budget} cannot be met: {int(required.sum())} nodes are required")
         lo, hi = 0, len(candidates)  # cutoff just above candidates[k]
         while lo < hi:
             mid = (lo + hi) // 2

@@ -121,7 +121,18 @@ def test_straight_rod_gets_only_as_many_nodes_as_its_length_needs():
         assert tree.node_count == expected, (seg, tree.node_count)
         assert tree.segment_length[1:].max() <= seg + 1e-9
         check_tree(tree)
-    np.testing.assert_allclose(place_nodes(sk).root_direction, (0, 0, 1))
+    default = place_nodes(sk)  # default max_segment_length: tree size / 10 = 1 m
+    assert default.node_count == 11
+    np.testing.assert_allclose(default.root_direction, (0, 0, 1))
+
+
+def test_a_branch_that_returns_to_its_start_is_cut():
+    # up 1 m, turn around, down 1 m: the tip lands on the root, so the chain has a zero chord
+    sk = interpret([Module("F", (0.1,))] * 10 + [Module("|", ())] + [Module("F", (0.1,))] * 10)
+    tree = place_nodes(sk, NodePlacement(max_segment_length=100.0, max_chord_deviation=0.05))
+    check_tree(tree)
+    assert tree.node_count >= 3  # the turn-around point is a node
+    assert np.isclose(tree.node_position[:, 2].max(), 1.0)
 
 
 def test_curved_branch_gets_more_nodes_where_it_curves():
