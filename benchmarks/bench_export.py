@@ -1,6 +1,6 @@
 """Benchmark: time and file size of a USD bake (and a static mesh) of a 2 000-node tree, 240 frames.
 
-Run: ``python benchmarks/bench_export.py [--nodes 2000] [--frames 240] [--tolerance 0.001] [--repeat 1]``
+Run: ``python benchmarks/bench_export.py [--nodes 2000] [--frames 240] [--tolerance 0.001,0.005] [--repeat 1]``
 
 The tree is synthetic (a trunk with laterals and sub-laterals, one node on every skeleton point) and
 so is its motion: a kinematic, length-preserving sway at 0.5 Hz in which the trunk and about half of
@@ -105,7 +105,7 @@ def main() -> None:
     ap.add_argument("--nodes", type=int, default=2000)
     ap.add_argument("--frames", type=int, default=240)
     ap.add_argument("--fps", type=float, default=24.0)
-    ap.add_argument("--tolerance", type=float, default=1e-3, help="reduction tolerance [m]")
+    ap.add_argument("--tolerance", default="0.001,0.005", help="reduction tolerances [m], comma-separated")
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     rng = np.random.default_rng(7)
@@ -119,7 +119,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         for suffix in (".usdc", ".usda"):
             full_size = None
-            for tol in (None, args.tolerance):
+            for tol in (None, *(float(v) for v in args.tolerance.split(","))):
                 best = float("inf")
                 for _ in range(args.repeat):
                     path = Path(folder) / f"tree{suffix}"
