@@ -10,6 +10,8 @@ Stage layout (``/Tree`` is the defaultPrim)::
     /Tree/Leaves          Mesh of leaf quads, rigidly skinned to their nodes (when the tree has leaves)
     /Tree/Curves          BasisCurves (linear, nonperiodic), one curve per branch chain of nodes,
                           time-sampled points = node positions, widths = 2 x radius
+    /Tree/StillCurves     (reduction only) the chains that never leave their rest pose by more
+                          than the tolerance, written once at rest
 
 Joints, rest frames and skinning follow :mod:`export.skinning` (joint n at node n, +Y along the
 segment that ends at n, minimal rotations composed down the hierarchy). Bind transforms (world)
@@ -35,6 +37,10 @@ Time-sample reduction ("model no more than a scene needs"), on when ``reduce_tol
    by USD's own interpolation (lerp of translations, slerp of rotations, composed down the tree)
    within ``reduce_tolerance`` metres at every joint and curve point (and ``reduce_angle`` degrees
    of joint rotation when given).
+3. *Still branches are not sampled.* Curve chains whose nodes stay within the tolerance of rest at
+   every frame go to ``/Tree/StillCurves`` without time samples.
+
+:func:`read_motion` reads a bake back into a Motion (for previews of a baked file).
 """
 
 from __future__ import annotations
@@ -74,6 +80,8 @@ __all__ = ["UpAxis", "UsdWriteReport", "USD_SUFFIXES", "write_usd", "build_stage
 
 USD_SUFFIXES = (".usda", ".usdc", ".usdz")
 ROOT_PATH = "/Tree"
+CURVES_PATH = f"{ROOT_PATH}/Curves"
+STILL_CURVES_PATH = f"{ROOT_PATH}/StillCurves"
 TUBE_SIDES = 8  # vertices per ring of the skinned branch mesh
 _FRAME_CHUNK = 16  # frames skinned at once when bounding the animated mesh (memory bound)
 _BARK_COLOR = (0.36, 0.25, 0.16)
@@ -99,7 +107,7 @@ class UsdWriteReport:
         joint_count: joints in the skeleton (= nodes).
         animated_joint_count: joints in the SkelAnimation (the rest take their rest transforms).
         point_count: vertices of the skinned branch mesh (0 when not written).
-        curve_vertex_count: vertices of the BasisCurves (0 when not written).
+        curve_vertex_count: vertices of the BasisCurves, still ones included (0 when not written).
         leaf_count: leaf quads written.
         bytes_written: size of the file (0 in memory).
         bytes_saved: value bytes the reduction did not write (estimate of the file-size saving).
@@ -268,23 +276,34 @@ def build_stage(
             )
             frame_box_parts.append(_skinned_box(tree, frames, anim.delta, leaf.point, idx, w))
     curve_attr = None
-    curve_vertex = np.zeros(0, dtype=np.int64)
+    curve_vertex = np.zeros(0, dtype=np.int64)  # vertices of the time-sampled curves
+    curve_vertex_total = 0
     if curves:
         chains = branch_chains(tree.node_parent, tree.skeleton.point_branch[tree.node_point])
-        curve_vertex = chains.vertex
-        half_width = tree.node_radius[curve_vertex]
-        curve = UsdGeom.BasisCurves.Define(stage, f"{ROOT_PATH}/Curves")
-        curve.CreateTypeAttr(UsdGeom.Tokens.linear)
-        curve.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
-        curve.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(chains.count.astype(np.int32)))
-        curve.CreateWidthsAttr(Vt.FloatArray.FromNumpy((2.0 * half_width).astype(np.float32)))
-        curve.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
-        curve.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_BARK_COLOR)]))
-        curve_points = frames[:, curve_vertex, :]
-        pad = float(half_width.max())
-        curve_box = np.stack([curve_points.min(axis=1) - pad, curve_points.max(axis=1) + pad], axis=1)
-        frame_box_parts.append(curve_box)
-        curve_attr = (curve.CreatePointsAttr(), curve.CreateExtentAttr())
+        curve_vertex_total = int(chains.vertex.shape[0])
+        still_chain = np.zeros(chains.count.shape[0], dtype=bool)
+        if tol is not None:
+            # with reduction, chains that never leave their rest pose by more than the tolerance
+            # are written once, unanimated
+            drift = np.linalg.norm(frames - tree.node_position[None], axis=-1).max(axis=0)
+            still_chain = np.maximum.reduceat(drift[chains.vertex], chains.start) <= tol
+        still_vertex = np.repeat(still_chain, chains.count)
+        if np.any(still_chain):
+            still = _define_curves(stage, STILL_CURVES_PATH, tree, chains.vertex[still_vertex], chains.count[still_chain])
+            rest_pts = tree.node_position[chains.vertex[still_vertex]]
+            still.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(rest_pts.astype(np.float32)))
+            pad = float(tree.node_radius[chains.vertex[still_vertex]].max()) + tol
+            box = np.stack([rest_pts.min(axis=0) - pad, rest_pts.max(axis=0) + pad])
+            still.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
+            frame_box_parts.append(np.broadcast_to(box, (frames.shape[0], 2, 3)))
+        if not np.all(still_chain):
+            curve_vertex = chains.vertex[~still_vertex]
+            curve = _define_curves(stage, CURVES_PATH, tree, curve_vertex, chains.count[~still_chain])
+            curve_points = frames[:, curve_vertex, :]
+            pad = float(tree.node_radius[curve_vertex].max())
+            curve_box = np.stack([curve_points.min(axis=1) - pad, curve_points.max(axis=1) + pad], axis=1)
+            frame_box_parts.append(curve_box)
+            curve_attr = (curve.CreatePointsAttr(), curve.CreateExtentAttr())
     # SkelRoot extent: at each kept sample, the union of the geometry over the frames it spans
     root_box = None
     if frame_box_parts:
@@ -319,7 +338,7 @@ def build_stage(
     dropped = motion.frame_count - total
     per_sample = anim.animated.shape[0] * (12 + 16 + 6) + curve_vertex.shape[0] * 12 + 2 * 24 * (1 + bool(curves))
     still = tree.node_count - anim.animated.shape[0]
-    bytes_saved = dropped * per_sample + total * still * (12 + 16 + 6)
+    bytes_saved = dropped * per_sample + total * (still * (12 + 16 + 6) + (curve_vertex_total - curve_vertex.shape[0]) * 12)
     return UsdWriteReport(
         path=None,
         frame_count=motion.frame_count,
@@ -328,7 +347,7 @@ def build_stage(
         joint_count=tree.node_count,
         animated_joint_count=int(anim.animated.shape[0]),
         point_count=int(geo_point_count),
-        curve_vertex_count=int(curve_vertex.shape[0]),
+        curve_vertex_count=curve_vertex_total,
         leaf_count=int(leaf_count),
         bytes_written=0,
         bytes_saved=int(bytes_saved) if tol is not None else 0,
@@ -386,27 +405,39 @@ def read_motion(path: str | os.PathLike) -> Motion:
     radius = np.full(n, 1e-3)
     branch = np.zeros(n, dtype=np.int64)
     order = np.zeros(n, dtype=np.int64)
-    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"{ROOT_PATH}/Curves"))
-    if curves:
+    node_parts, width_parts, count_parts = [], [], []
+    for curve_path, reference in ((CURVES_PATH, frames[0]), (STILL_CURVES_PATH, rest)):
+        curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(curve_path))
+        if not curves:
+            continue
         pts = np.array(curves.GetPointsAttr().Get(Usd.TimeCode(start)), dtype=np.float64)
         if turn:
             pts = pts @ back.T
-        node = _nearest(pts, frames[0])  # curve points are the node positions of each frame
-        widths = np.array(curves.GetWidthsAttr().Get(), dtype=np.float64)
+        node_parts.append(_nearest(pts, reference))  # moving curves: this frame's nodes; still: rest
+        width_parts.append(np.array(curves.GetWidthsAttr().Get(), dtype=np.float64))
+        count_parts.append(np.array(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64))
+    if node_parts:
+        node = np.concatenate(node_parts)
+        widths = np.concatenate(width_parts)
+        counts = np.concatenate(count_parts)
         if widths.shape[0] == node.shape[0]:
             radius[node] = 0.5 * widths
-        counts = np.array(curves.GetCurveVertexCountsAttr().Get(), dtype=np.int64)
         chain = np.repeat(np.arange(counts.shape[0]), counts)
         first = np.concatenate([[0], np.cumsum(counts)[:-1]])
         own = np.ones(node.shape[0], dtype=bool)
-        own[first[1:]] = False  # a chain's first vertex belongs to its parent's chain
-        if counts.shape[0] and node[0] == 0:
-            own[0] = True
+        own[first] = False  # a chain's first vertex belongs to its parent's chain ...
+        from_root = np.flatnonzero(node[first] == 0)
+        if from_root.size:  # ... but for the trunk's (the first chain from the root)
+            own[first[from_root[0]]] = True
         branch[node[own]] = chain[own]
         base_chain = branch[node[first]]
         chain_order = np.zeros(counts.shape[0], dtype=np.int64)
-        for c in range(1, counts.shape[0]):  # chains come parents-first
-            chain_order[c] = chain_order[base_chain[c]] + 1 if base_chain[c] != c else 0
+        root_chain = base_chain == np.arange(counts.shape[0])
+        while True:  # nesting depth of each chain, one vector step per level
+            new = np.where(root_chain, 0, chain_order[base_chain] + 1)
+            if np.array_equal(new, chain_order):
+                break
+            chain_order = new
         order = chain_order[branch]
     leaf = {}
     leaves = UsdGeom.Mesh(stage.GetPrimAtPath(f"{ROOT_PATH}/Leaves"))
@@ -676,6 +707,18 @@ def _matrices(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     m[:, 3, :3] = translation
     m[:, 3, 3] = 1.0
     return m
+
+
+def _define_curves(stage, path, tree, vertex, count) -> UsdGeom.BasisCurves:
+    """Linear, nonperiodic BasisCurves over the given node chains, widths = 2 x node radius."""
+    curve = UsdGeom.BasisCurves.Define(stage, path)
+    curve.CreateTypeAttr(UsdGeom.Tokens.linear)
+    curve.CreateWrapAttr(UsdGeom.Tokens.nonperiodic)
+    curve.CreateCurveVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(count, dtype=np.int32)))
+    curve.CreateWidthsAttr(Vt.FloatArray.FromNumpy((2.0 * tree.node_radius[vertex]).astype(np.float32)))
+    curve.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    curve.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_BARK_COLOR)]))
+    return curve
 
 
 def _write_skinned_mesh(stage, path, skel, point, face_index, face_count, joint_index, joint_weight, color, *, double_sided):

@@ -302,7 +302,8 @@ def test_bad_options_raise(coarse_motion):
 def test_reduction_drops_still_joints_and_interpolable_frames_within_tolerance(tmp_path):
     tree = node_tree_every_point(branched_skeleton())
     still = np.zeros(tree.node_count, dtype=bool)
-    still[6:] = True  # laterals ride rigidly on the trunk
+    still[6:] = True  # laterals ride rigidly on the trunk ...
+    still[1:3] = True  # ... whose base stands still: the lateral from point 2 (and its fork) does not move
     motion = sway_motion(tree, frame_count=60, frame_rate=30.0, amplitude=0.02, still=still)
     tol = 2e-3
     full = write_usd(tmp_path / "full.usdc", motion)
@@ -317,13 +318,32 @@ def test_reduction_drops_still_joints_and_interpolable_frames_within_tolerance(t
     assert len(anim.GetJointsAttr().Get()) == small.animated_joint_count
     skel_query, _ = skel_queries(stage)
     curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Tree/Curves"))
+    first = np.array(curves.GetPointsAttr().Get(Usd.TimeCode(0)))
+    curve_ids = np.argmin(np.linalg.norm(first[:, None] - motion.frame_position[0][None], axis=-1), axis=1)
     worst = 0.0
     for k in range(motion.frame_count):  # every original frame, as USD interpolates it
         worst = max(worst, np.linalg.norm(joint_world_position(skel_query, k) - motion.frame_position[k], axis=1).max())
         pts = np.array(curves.GetPointsAttr().Get(Usd.TimeCode(k)))
-        assert pts.shape[0] == small.curve_vertex_count
+        assert np.linalg.norm(pts - motion.frame_position[k][curve_ids], axis=1).max() <= tol + 1e-6
     assert worst <= tol + 1e-6
+    # the laterals never leave rest by more than the tolerance: written once, unanimated
+    still_curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Tree/StillCurves"))
+    assert still_curves and still_curves.GetPointsAttr().GetNumTimeSamples() == 0
+    still_pts = np.array(still_curves.GetPointsAttr().Get())
+    moving_pts = np.array(curves.GetPointsAttr().Get(Usd.TimeCode(0)))
+    assert still_pts.shape[0] + moving_pts.shape[0] == small.curve_vertex_count
+    ids = np.argmin(np.linalg.norm(still_pts[:, None] - tree.node_position[None], axis=-1), axis=1)
+    assert set(ids.tolist()) == {2, 6, 7, 8, 9, 13, 14}  # the still lateral and its fork, from their bases
+    drift = np.linalg.norm(motion.frame_position[:, ids] - still_pts[None], axis=-1).max()
+    assert drift <= tol + 1e-6
     assert worst > 1e-5, "the reduction test dropped nothing that matters"
+    # read back: radii from both curve prims, every frame within the tolerance
+    from export.usd import read_motion
+
+    back = read_motion(small.path)
+    assert np.allclose(back.node_tree.node_radius, tree.node_radius, rtol=1e-6)
+    assert back.frame_count == motion.frame_count
+    assert np.linalg.norm(back.frame_position - motion.frame_position, axis=-1).max() <= tol + 1e-6
     # progress is reported per written sample
     seen = []
     write_usd(tmp_path / "p.usda", motion, reduce_tolerance=tol, progress=lambda done, total: seen.append((done, total)))
