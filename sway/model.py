@@ -72,6 +72,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -335,20 +336,19 @@ class SwayModel:
         link_child = np.concatenate([np.arange(1, n), self.virtual_node.astype(np.int64)])
         link_parent = np.concatenate([parent[1:], n + np.arange(v)])
         s = link_child.shape[0]
-        link_of_child = {int(c): i for i, c in enumerate(link_child[: n - 1])}
-        link_of_virtual = {int(n + j): n - 1 + j for j in range(v)}
+        parent_ext = np.concatenate([parent, np.full(v, -2)])
 
-        def direction_index(k: int, m: int) -> int:
-            """Index into the +/- link unit table of the direction k -> m."""
-            if m >= n:  # virtual neighbour: k -> virtual is minus the link virtual -> k
-                return s + link_of_virtual[m]
-            if m > 0 and parent[m] == k:
-                return link_of_child[m]
-            return s + link_of_child[k]  # m is k's parent
+        def direction_index(k: np.ndarray, m: np.ndarray) -> np.ndarray:
+            """Index into the +/- link unit table of the direction k -> m (vectorised).
+
+            Link ``c - 1`` is ``parent(c) -> c``; link ``n - 1 + j`` is virtual ``j`` -> its node."""
+            is_virtual = m >= n
+            is_child = ~is_virtual & (parent_ext[np.minimum(m, n + v - 1)] == k) & (m > 0)
+            return np.where(is_virtual, s + (n - 1) + (m - n), np.where(is_child, m - 1, s + k - 1))
 
         pair = self.pair_node
-        ia = np.array([direction_index(int(k), int(a)) for a, k, _ in pair], dtype=np.int64)
-        ib = np.array([direction_index(int(k), int(b)) for _, k, b in pair], dtype=np.int64)
+        ia = direction_index(pair[:, 1], pair[:, 0]).astype(np.int64)
+        ib = direction_index(pair[:, 1], pair[:, 2]).astype(np.int64)
         # scatter matrix: columns [F_a of pairs | F_b of pairs | F of segments on child]
         rows, cols, vals = [], [], []
         pa = np.arange(p)
@@ -879,7 +879,12 @@ def build_model(
     # first frequency from the balanced rest stiffness (the literal one is indefinite)
     k_bal = model.stiffness_matrix(reading=ModelReading.BALANCED)[free][:, free].tocsc()
     m_free = model.mass_matrix_diagonal[free]
-    omega1 = _first_frequency(k_bal, m_free)
+    try:
+        lu_bal = _factor(k_bal)
+    except RuntimeError:
+        raise ValueError("build_model: the tree's rest stiffness is singular (a free node without "
+                         "bending support?)") from None
+    omega1 = _first_frequency(k_bal, m_free, lu_bal)
     if air_damping is None:
         damping = 2.0 * material.damping_ratio * omega1 * mass
     else:
@@ -890,8 +895,7 @@ def build_model(
         weight = (mass[:, None] * g_vec[None, :])
         weight[node_tree.node_fixed] = 0.0
         scale = float(np.abs(weight).max()) or 1.0
-        k_own = model.stiffness_matrix()[free][:, free].tocsc()
-        lu = spla.splu(k_own)
+        lu = lu_bal if reading is ModelReading.BALANCED else _factor(model.stiffness_matrix()[free][:, free].tocsc())
         ok = False
         previous = math.inf
         for _ in range(40):
@@ -928,22 +932,44 @@ def build_model(
     return make(x_star, balance, damping, omega1, reading)
 
 
-def _first_frequency(k_free: sp.csc_matrix, m_free: np.ndarray) -> float:
-    """Lowest omega [rad/s] of K x = omega^2 M x by inverse iteration (K positive definite)."""
-    if k_free.shape[0] == 0:
+def _factor(k_free: sp.csc_matrix):
+    """Sparse LU of a free-DOF stiffness with a fill-reducing ordering suited to trees."""
+    return spla.splu(k_free, permc_spec="MMD_AT_PLUS_A")
+
+
+def _first_frequency(k_free: sp.csc_matrix, m_free: np.ndarray, lu=None) -> float:
+    """Lowest omega [rad/s] of K x = omega^2 M x: subspace (block inverse) iteration on 4 vectors
+    with a Rayleigh-Ritz step (trees have nearly equal x/y bending pairs, which slow a single vector)."""
+    size = k_free.shape[0]
+    if size == 0:
         return 0.0
-    try:
-        lu = spla.splu(k_free)
-    except RuntimeError:
-        return 0.0
-    x = np.ones(k_free.shape[0])
+    if lu is None:
+        try:
+            lu = _factor(k_free)
+        except RuntimeError:
+            return 0.0
+    block = min(4, size)
+    gen = np.random.default_rng(0)
+    x = np.ones((size, block))
+    x[:, 1:] = gen.standard_normal((size, block - 1))
     lam = 0.0
-    for _ in range(60):
-        y = lu.solve(m_free * x)
-        lam_new = float(x @ (m_free * x)) / float(x @ (m_free * y))
-        x = y / np.sqrt(y @ (m_free * y))
-        if abs(lam_new - lam) <= 1e-10 * abs(lam_new):
-            lam = lam_new
+    for _ in range(40):
+        y = lu.solve(m_free[:, None] * x)
+        # Rayleigh-Ritz on span(y): (Y^T K Y) c = mu (Y^T M Y) c, with K Y = M X
+        ky = y.T @ (m_free[:, None] * x)
+        my = y.T @ (m_free[:, None] * y)
+        ky = 0.5 * (ky + ky.T)
+        my = 0.5 * (my + my.T)
+        mu, vec = _sym_eig(ky, my)
+        x = y @ vec
+        x /= np.sqrt(np.einsum("ij,ij->j", x, m_free[:, None] * x))[None, :]
+        if abs(mu[0] - lam) <= 1e-12 * abs(mu[0]):
+            lam = mu[0]
             break
-        lam = lam_new
-    return math.sqrt(max(lam, 0.0))
+        lam = mu[0]
+    return math.sqrt(max(float(lam), 0.0))
+
+
+def _sym_eig(a: np.ndarray, b: np.ndarray):
+    """Generalised symmetric eigenproblem a c = mu b c (small dense), ascending."""
+    return scipy.linalg.eigh(a, b)
