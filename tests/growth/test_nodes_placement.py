@@ -277,3 +277,15 @@ def test_round_trip_keeps_riders(tmp_path):
     back = NodeTree.load(path)
     np.testing.assert_array_equal(back.point_rider, tree.point_rider)
     np.testing.assert_array_equal(back.point_node, tree.point_node)
+
+
+@pytest.mark.parametrize("name", ["poplar", "broadleaf", "conifer"])
+def test_node_count_falls_with_each_tolerance_on_the_real_trees(name):
+    ls = load_preset(name)
+    sk = interpret(derive(ls), ls.turtle)
+    by_length = [place_nodes(sk, NodePlacement(max_segment_length=s)).node_count for s in (0.1, 0.3, 1.0, 3.0, 10.0)]
+    by_chord = [place_nodes(sk, NodePlacement(max_chord_deviation=d)).node_count for d in (0.002, 0.01, 0.05, 0.25)]
+    by_twig = [place_nodes(sk, NodePlacement(twig_radius_cutoff=r)).node_count for r in (0.0, 0.005, 0.01, 0.02, 0.05)]
+    for counts in (by_length, by_chord, by_twig):
+        assert all(a >= b for a, b in zip(counts, counts[1:])), counts
+        assert counts[0] > 1.5 * counts[-1], counts
