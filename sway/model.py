@@ -28,14 +28,16 @@ Readings (:class:`ModelReading`):
       F_a = -dE/dd_a = K l_b / l_a (I - a a^T) g,   g = grad_a (beta(a) . e) at fixed e
       F_k = -(F_a + F_b)                                             (E depends on d_a, d_b only)
 
-  With Rodrigues' minimal rotation ``beta = c a0.. : beta = c c0 + w x c0 + (w.c0)/(1+c) w``,
-  ``c = a0.a``, ``w = a0 x a``, the gradient at fixed ``e`` is
+  With Rodrigues' minimal rotation ``beta = c c0 + w x c0 + (w.c0)/(1+c) w``, ``c = a0.a``,
+  ``w = a0 x a``, the gradient at fixed ``e`` is
 
       g = a0 (c0.e) + (c0 x e) x a0 + [ (c0 x a0)(w.e) + (e x a0)(w.c0) ]/(1+c)
           - (w.c0)(w.e)/(1+c)^2 a0.
 
   Every force has its reactions and the net force of each triple is zero (E is translation
-  invariant), so momentum is conserved and the rest stiffness is symmetric.
+  invariant), so momentum is conserved and the rest stiffness is symmetric. (sway.model_loop
+  evaluates exactly these cross-product formulas per node; the vectorised kernel below uses the
+  equivalent reflection form, see ``_pair_coefficients``.)
 
 Roll: the minimal rotation fixes the roll about the aligned link to the *rest (clamp) frame*: the
 reference behaves as if branches were torsionally rigid back to the clamped base. This is what gives a
@@ -56,7 +58,8 @@ directed triples of a pair share it: ``K_ab->b = k_ab / (2 l_b^2)`` [N/m], so th
 explicit step is set by bending). Masses are lumped: half of each segment's ``rho A l`` to each end,
 plus riders (``rho V``) and leaves (``leaf_mass_per_area * area``). Air damping ``K_air = 2 zeta
 omega_1 m`` (mass-proportional, so the first mode gets exactly the damping ratio ``zeta``;
-``omega_1`` from inverse iteration on the balanced rest stiffness).
+``omega_1`` from subspace inverse iteration on the balanced rest stiffness). Drag uses
+``node_drag_coefficient_area`` (C_d A of wood silhouette plus leaves).
 
 Gravity (sag-free): the grown shape is the shape at rest *under gravity*. build_model solves for the
 stress-free shape ``x*`` (the rest lengths and directions stored in the model) with
@@ -112,41 +115,41 @@ def _pair_scalars(a, u, a0, c0):
     return _dot(a, u), _dot(a, c0), _dot(a, a0), _dot(u, a0), _dot(u, c0)
 
 
-# Forces of the two directed triples of each neighbour pair, as coefficients of a basis.
-
-# A pair is ``(a, k, b)``: node ``k`` and two of its neighbours. Direction 1 aligns ``a`` (rest
-# direction ``a0``) and pulls ``b`` (rest ``c0``) with stiffness ``k1``; direction 2 aligns ``b`` and
-# pulls ``a`` with ``k2``. With Rodrigues' minimal rotation written as two reflections,
-# ``R(a0 -> a) v = v - ((a + a0).v)/(1 + a.a0) (a + a0) + 2 (a0.v) a``, the reference of ``b`` is
-
-#     beta1 = (2 alpha - s1) a - s1 a0 + c0,   s1 = (a.c0 + alpha) / (1 + a.a0),  alpha = a0.c0,
-
-# and the balanced energy ``k1/2 |d_b - l_b beta1|^2 = k1 l_b^2 (1 - f1)``, ``f1 = u.beta1`` (``u`` the
-# current unit direction to ``b``). Its gradient (``t1 = (a.u + a0.u)/(1 + a.a0)``):
-
-#     grad_u f1 = beta1,   grad_a f1 = (2 alpha - s1) u - t1 c0 + s1 t1 a0,
-#     F_b1 = -dE1/dd_b = k1 l_b [beta1 - (2 - f1) u]
-#     F_a1 = -dE1/dd_a = k1 l_b^2 / l_a [grad_a f1 - a (a . grad_a f1)]
-
-# and symmetrically for direction 2 (swap a <-> u, a0 <-> c0, l_a <-> l_b). The force on ``k`` is
-# ``-(F_a + F_b)``. In the literal reading only the pulls act: ``F_b = k1 l_b (beta1 - u)`` on ``b``
-# and ``F_a = k2 l_a (beta2 - a)`` on ``a``, nothing on ``k`` and no gradient terms.
-
-# Every input is an array over pairs (real or complex: the complex-step derivative uses it).
-
-# Args:
-#     a: current unit direction k -> a, shape (3, P). u: same for k -> b.
-#     la, lb: current lengths |p_a - p_k|, |p_b - p_k| [m], (P,).
-#     alpha: a0 . c0 of the rest directions, (P,).
-#     k1, k2: direction stiffness of the two directed triples [N/m], (P,).
-#     literal: which reading.
-
-# Returns:
-#     ((A_a, A_u, A_a0, A_c0), (B_a, B_u, B_a0, B_c0)): per-pair coefficients [N], each (P,), with
-#     ``F_a = A_a a + A_u u + A_a0 a0 + A_c0 c0`` and ``F_b`` likewise (``a0``/``c0`` are passed
-#     separately to the assembly).
-#
 def _pair_coefficients(au, ac0, aa0, ua0, uc0, la, lb, alpha, k1, k2, literal):
+    """Forces of the two directed triples of each neighbour pair, as coefficients of a basis.
+
+    A pair is ``(a, k, b)``: node ``k`` and two of its neighbours. Direction 1 aligns ``a`` (rest
+    direction ``a0``) and pulls ``b`` (rest ``c0``) with stiffness ``k1``; direction 2 aligns ``b`` and
+    pulls ``a`` with ``k2``. With Rodrigues' minimal rotation written as two reflections,
+    ``R(a0 -> a) v = v - ((a + a0).v)/(1 + a.a0) (a + a0) + 2 (a0.v) a``, the reference of ``b`` is::
+
+        beta1 = (2 alpha - s1) a - s1 a0 + c0,   s1 = (a.c0 + alpha) / (1 + a.a0),  alpha = a0.c0
+
+    and the balanced energy is ``k1/2 |d_b - l_b beta1|^2 = k1 l_b^2 (1 - f1)``, ``f1 = u.beta1``
+    (``u`` the current unit direction to ``b``). Its gradient, with ``t1 = (a.u + a0.u)/(1 + a.a0)``::
+
+        grad_u f1 = beta1,   grad_a f1 = (2 alpha - s1) u - t1 c0 + s1 t1 a0
+        F_b1 = -dE1/dd_b = k1 l_b [beta1 - (2 - f1) u]
+        F_a1 = -dE1/dd_a = k1 l_b^2 / l_a [grad_a f1 - a (a . grad_a f1)]
+
+    and symmetrically for direction 2 (swap a <-> u, a0 <-> c0, l_a <-> l_b). The force on ``k`` is
+    ``-(F_a + F_b)``. In the literal reading only the pulls act: ``F_b = k1 l_b (beta1 - u)`` on ``b``
+    and ``F_a = k2 l_a (beta2 - a)`` on ``a``; nothing on ``k``, no gradient terms.
+
+    Every input is an array over pairs, real or complex (the complex-step derivative uses it).
+
+    Args:
+        au, ac0, aa0, ua0, uc0: the dot products a.u, a.c0, a.a0, u.a0, u.c0 of the current unit
+            directions a (k -> a), u (k -> b) and the rest ones a0, c0, each (P,).
+        la, lb: current lengths |p_a - p_k|, |p_b - p_k| [m], (P,).
+        alpha: a0 . c0, (P,).
+        k1, k2: direction stiffness of the two directed triples [N/m], (P,).
+        literal: which reading.
+
+    Returns:
+        ((A_a, A_u, A_a0, A_c0), (B_a, B_u, B_a0, B_c0)): per-pair coefficients [N], each (P,), with
+        ``F_a = A_a a + A_u u + A_a0 a0 + A_c0 c0`` and ``F_b`` likewise.
+    """
     two_alpha = 2.0 * alpha
     q1 = 1.0 / (1.0 + aa0)
     s1 = (ac0 + alpha) * q1
@@ -181,7 +184,7 @@ def _pair_coefficients(au, ac0, aa0, ua0, uc0, la, lb, alpha, k1, k2, literal):
 def pair_forces(d_a, d_b, a0, c0, alpha, k1, k2, literal: bool):
     """Forces on ``a`` and ``b`` of each neighbour pair from the relative positions (vectorised).
 
-    See the derivation above ``_pair_coefficients``. Works for complex input (complex step).
+    See ``_pair_coefficients`` for the derivation. Works for complex input (complex step).
 
     Args:
         d_a: ``p_a - p_k`` [m], shape (3, P). d_b: ``p_b - p_k`` [m], (3, P).
