@@ -941,7 +941,7 @@ def _factor(k_free: sp.csc_matrix):
 
 
 def _first_frequency(k_free: sp.csc_matrix, m_free: np.ndarray, lu=None) -> float:
-    """Lowest omega [rad/s] of K x = omega^2 M x: subspace (block inverse) iteration on 4 vectors
+    """Lowest omega [rad/s] of K x = omega^2 M x: subspace (block inverse) iteration on 6 vectors
     with a Rayleigh-Ritz step (trees have nearly equal x/y bending pairs, which slow a single vector)."""
     size = k_free.shape[0]
     if size == 0:
@@ -951,7 +951,7 @@ def _first_frequency(k_free: sp.csc_matrix, m_free: np.ndarray, lu=None) -> floa
             lu = _factor(k_free)
         except RuntimeError:
             return 0.0
-    block = min(4, size)
+    block = min(6, size)
     gen = np.random.default_rng(0)
     x = np.ones((size, block))
     x[:, 1:] = gen.standard_normal((size, block - 1))
@@ -966,7 +966,7 @@ def _first_frequency(k_free: sp.csc_matrix, m_free: np.ndarray, lu=None) -> floa
         mu, vec = _sym_eig(ky, my)
         x = y @ vec
         x /= np.sqrt(np.einsum("ij,ij->j", x, m_free[:, None] * x))[None, :]
-        if abs(mu[0] - lam) <= 1e-12 * abs(mu[0]):
+        if abs(mu[0] - lam) <= 1e-9 * abs(mu[0]):  # omega_1 to ~5e-10: far below what damping needs
             lam = mu[0]
             break
         lam = mu[0]
