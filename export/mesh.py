@@ -18,6 +18,7 @@ from sway.motion import Motion
 __all__ = ["MESH_SUFFIXES", "tube_mesh", "write_mesh"]
 
 MESH_SUFFIXES = (".glb", ".obj", ".ply")
+_GLTF_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, -1.0, 0, 0], [0, 0, 0, 1.0]])
 
 
 def tube_mesh(node_tree: NodeTree, node_position: np.ndarray | None = None, *, sides: int = 8) -> trimesh.Trimesh:
@@ -60,6 +61,8 @@ def write_mesh(
 ) -> Path:
     """Write the tube mesh to ``path`` (format from the suffix: .glb, .obj or .ply), atomically.
 
+    OBJ and PLY keep the tree's Z-up metres; GLB is turned to Y-up, as glTF defines its axes.
+
     Args:
         path: target file; an existing file is replaced only when the whole write succeeds.
         node_tree: the tree.
@@ -100,6 +103,8 @@ def write_mesh(
             raise ValueError(f"frame {frame!r} out of range for a motion of {motion.frame_count} frames")
         pose = motion.frame_position[k]
     mesh = tube_mesh(node_tree, pose, sides=sides)
+    if suffix == ".glb":  # glTF is Y-up by definition: turn Z-up by -90 degrees about X
+        mesh.apply_transform(_GLTF_Y_UP)
     with atomic_output(target) as tmp:
         mesh.export(str(tmp), file_type=suffix[1:])
     return target

@@ -15,7 +15,6 @@ from growth.nodes import NodeTree
 __all__ = ["BranchChains", "branch_chains", "TubeGeometry", "tube_geometry", "LeafGeometry", "leaf_geometry"]
 
 MIN_TUBE_RADIUS = 1e-5  # [m]; rings of zero-radius tips are opened to this so faces stay proper
-INFLUENCE_COUNT = 2  # elementSize of the joint influences
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,7 @@ from export.skinning import (
     quat_slerp,
     skin_points,
 )
-from export.tube import INFLUENCE_COUNT, branch_chains, leaf_geometry, tube_geometry
+from export.tube import branch_chains, leaf_geometry, tube_geometry
 from growth.atomic import atomic_output
 from growth.nodes import NodeTree, node_tree_every_point
 from growth.skeleton import TreeSkeleton

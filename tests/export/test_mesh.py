@@ -70,6 +70,8 @@ def test_write_mesh_round_trip(suffix, coarse_motion, tmp_path):
     write_mesh(path, tree, motion=coarse_motion, frame=3)
     loaded = trimesh.load(str(path), force="mesh", process=False)
     expected = tube_mesh(tree, coarse_motion.frame_position[3])
+    if suffix == ".glb":  # glTF is Y-up
+        expected.vertices = expected.vertices[:, [0, 2, 1]] * [1, 1, -1]
     assert loaded.faces.shape[0] == expected.faces.shape[0]
     assert np.allclose(loaded.bounds, expected.bounds, atol=1e-5)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
