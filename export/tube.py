@@ -140,7 +140,8 @@ def tube_geometry(node_tree: NodeTree, *, sides: int = 8) -> TubeGeometry:
 
     # radius: the base ring of a lateral takes the lateral's own first radius
     radius = sk.point_radius[ring_pt].copy()
-    radius[first_ring] = sk.point_radius[ring_pt[np.minimum(np.flatnonzero(first_ring) + 1, ring_count - 1)]]
+    lateral_base = start[1:] if ring_pt[0] == 0 else start  # the trunk's chain comes first, from point 0
+    radius[lateral_base] = sk.point_radius[ring_pt[lateral_base + 1]]
     radius = np.maximum(radius, MIN_TUBE_RADIUS)
 
     # ring frames: the rest joint frame of the ring's node, turned minimally onto the tangent

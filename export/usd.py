@@ -236,7 +236,11 @@ def build_stage(
     tree, frames = _to_up_axis(motion.node_tree, motion.frame_position, up)
     fps = float(motion.frame_rate)
     time_code = motion.frame_time * fps
+    whole = np.round(time_code)
+    time_code = np.where(np.abs(time_code - whole) < 1e-6, whole, time_code)  # k/fps*fps -> k exactly
     anim = _joint_animation(tree, frames, tol, angle_tol, time_code)
+    if not (np.all(np.isfinite(anim.local_rotation)) and np.all(np.isfinite(anim.local_translation))):
+        raise ValueError("motion gives non-finite joint transforms; nothing written")
 
     _stage_metadata(stage, up, fps, time_code, metadata, motion)
     root = UsdSkel.Root.Define(stage, ROOT_PATH)

@@ -100,3 +100,19 @@ def test_write_mesh_errors_leave_existing_file(coarse_motion, tmp_path, monkeypa
         write_mesh(existing, tree)
     assert existing.read_text() == "keep me"
     assert [p.name for p in tmp_path.iterdir()] == ["tree.obj"]
+
+
+def test_ring_radii_come_from_the_skeleton(dense_tree):
+    sk = dense_tree.skeleton
+    geo = tube_geometry(dense_tree, sides=6)
+    chains = branch_chains(sk.point_parent, sk.point_branch)
+    first_vertex = geo.chain_vertex_range[:, 0]
+    assert geo.ring_radius[first_vertex[0]] == sk.point_radius[0]  # the trunk starts at the root's radius
+    # a lateral's base ring (on its parent's point) takes the lateral's own first radius
+    assert np.allclose(geo.ring_radius[first_vertex[1:]], sk.point_radius[chains.vertex[chains.start[1:] + 1]])
+    ring_vertices = geo.ring_point.shape[0] - 2 * chains.count.size
+    inner = np.setdiff1d(np.arange(chains.vertex.size), chains.start)
+    assert np.allclose(geo.ring_radius[inner * 6], sk.point_radius[chains.vertex[inner]])
+    # distance of each ring vertex from its ring's point is the ring radius
+    d = np.linalg.norm(geo.point[:ring_vertices] - sk.point_position[geo.ring_point[:ring_vertices]], axis=1)
+    assert np.allclose(d, geo.ring_radius[:ring_vertices])
