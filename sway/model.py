@@ -707,8 +707,9 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
     seg_len = tree.segment_length
     seg_ei = np.zeros(n)
     seg_ea = np.zeros(n)
-    seg_ei[1:] = e_mod * math.pi * (r[1:] ** 4 + r[parent[1:]] ** 4) / 8.0
-    seg_ea[1:] = e_mod * math.pi * (r[1:] ** 2 + r[parent[1:]] ** 2) / 2.0
+    r_base = _segment_base_radius(tree)
+    seg_ei[1:] = e_mod * math.pi * (r[1:] ** 4 + r_base[1:] ** 4) / 8.0
+    seg_ea[1:] = e_mod * math.pi * (r[1:] ** 2 + r_base[1:] ** 2) / 2.0
     children = [[] for _ in range(n)]
     for c in range(1, n):
         children[parent[c]].append(c)
@@ -763,19 +764,37 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
     return pair_node, pair_stiffness.reshape(-1, 2), seg_k, virtual_position, virtual_node
 
 
+def _segment_base_radius(tree: NodeTree) -> np.ndarray:
+    """Radius [m] at the base (parent end) of the segment ending at each node, (N,); 0 for the root.
+
+    Along a branch it is the parent node's radius (segment averages follow the taper). Where a
+    segment starts a new branch (the skeleton's branch id changes), the parent node sits on the
+    thicker mother branch, so the lateral's own radius is used at both ends: otherwise a twig's first
+    segment would get half the trunk's EI and stiffen the joint like a strut.
+    """
+    parent = tree.node_parent
+    r = tree.node_radius
+    branch = tree.skeleton.point_branch[tree.node_point]
+    out = np.zeros(tree.node_count)
+    starts = branch[1:] != branch[parent[1:]]
+    out[1:] = np.where(starts, r[1:], r[parent[1:]])
+    return out
+
+
 def _lumped(tree: NodeTree, material: Material):
     n = tree.node_count
     parent = tree.node_parent
     r = tree.node_radius
     seg_len = tree.segment_length
     area = np.zeros(n)
-    area[1:] = math.pi * (r[1:] ** 2 + r[parent[1:]] ** 2) / 2.0
+    r_base = _segment_base_radius(tree)
+    area[1:] = math.pi * (r[1:] ** 2 + r_base[1:] ** 2) / 2.0
     seg_mass = material.density * area * seg_len
     mass = 0.5 * seg_mass.copy()
     mass += np.bincount(parent[1:], weights=0.5 * seg_mass[1:], minlength=n)
     mass += material.density * tree.node_rider_volume + material.leaf_mass_per_area * tree.node_leaf_area
     proj = np.zeros(n)
-    proj[1:] = (r[1:] + r[parent[1:]]) * seg_len[1:]  # 2 r_mean l
+    proj[1:] = (r[1:] + r_base[1:]) * seg_len[1:]  # 2 r_mean l
     wood = 0.5 * proj + np.bincount(parent[1:], weights=0.5 * proj[1:], minlength=n) + tree.node_rider_area
     drag_area = wood + tree.node_leaf_area
     cda = material.wood_drag_coefficient * wood + material.leaf_drag_coefficient * tree.node_leaf_area

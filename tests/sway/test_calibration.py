@@ -185,3 +185,34 @@ def test_tapered_rod_is_handled_with_segment_averaged_stiffness():
     coarse = build_model(tapered(12, True), WOOD, gravity=False).first_frequency
     fine = build_model(tapered(80, False), WOOD, gravity=False).first_frequency
     assert coarse == pytest.approx(fine, rel=0.02)
+
+
+def test_thin_twig_does_not_soften_the_trunk():
+    """Branch-point calibration (star-mesh pair stiffness): a thin twig on the trunk leaves the
+    trunk's bending stiffness alone (equal weights per pair would halve the trunk joint there)."""
+    from growth.nodes import node_tree_every_point
+    from growth.skeleton import TreeSkeleton
+
+    n = 10
+    pos = [np.array([0.0, 0.0, z]) for z in np.linspace(0.0, 1.0, n + 1)]
+    par = list(range(-1, n))
+    rad = [RADIUS] * (n + 1)
+    for j in range(3):  # a 1 mm twig of three 5 cm segments at mid-height
+        pos.append(pos[5] + np.array([0.05 * (j + 1), 0.0, 0.0]))
+        par.append(5 if j == 0 else len(pos) - 2)
+        rad.append(0.001)
+    m = len(pos)
+    branch = np.array([0] * (n + 1) + [1] * 3)  # the twig is branch 1, of order 1
+    sk = TreeSkeleton(point_position=np.array(pos), point_parent=np.array(par), point_radius=np.array(rad),
+                      point_branch=branch, point_order=branch)
+    with_twig = build_model(node_tree_every_point(sk), WOOD, gravity=False)
+    bare = rod_model(n)
+    tip = []
+    for model in (with_twig, bare):
+        for axis in (0, 1):  # in the twig's plane and across it
+            load = np.zeros((model.node_count, 3))
+            load[n, axis] = 1e-3  # at the tip of the trunk
+            x = static_solution(model, load)
+            tip.append(x[n, axis] - model.rest_position[n, axis])
+    assert tip[0] == pytest.approx(tip[2], rel=0.005)
+    assert tip[1] == pytest.approx(tip[3], rel=0.005)
