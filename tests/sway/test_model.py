@@ -298,7 +298,7 @@ def test_gravity_tree_stays_within_a_millimetre_of_its_grown_shape():
     tree = tree29()
     m = build_model(tree, WOOD, gravity=True)
     dt = stable_dt(m)
-    steps = int(0.4 / dt)  # 0.4 s: six periods of the lowest mode (15 Hz)
+    steps = int(0.4 / dt)  # 0.4 s: 5.5 periods of the lowest mode (13.9 Hz)
     x, v, rec = symplectic_euler(m, m.rest_position, np.zeros((29, 3)), steps, dt, damped=True, record=200)
     worst = max(np.abs(r - m.rest_position).max() for r in rec + [x])
     assert worst < 1e-3
