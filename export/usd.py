@@ -263,7 +263,7 @@ def build_stage(
         ring = np.arange(0, tube.point.shape[0] - 2 * tube.chain_vertex_range.shape[0], TUBE_SIDES)
         frame_box_parts.append(
             _skinned_box(
-                tree, frames, anim.delta, tree.skeleton.point_position[tube.ring_point[ring]],
+                tree, anim.position, anim.delta, tree.skeleton.point_position[tube.ring_point[ring]],
                 tube.joint_index[ring], tube.joint_weight[ring], tube.ring_radius[ring],
             )
         )
@@ -278,7 +278,7 @@ def build_stage(
                 stage, f"{ROOT_PATH}/Leaves", skel, leaf.point, leaf.face_vertex.reshape(-1),
                 np.full(leaf_count, 4), idx, w, _LEAF_COLOR, double_sided=True,
             )
-            frame_box_parts.append(_skinned_box(tree, frames, anim.delta, leaf.point, idx, w))
+            frame_box_parts.append(_skinned_box(tree, anim.position, anim.delta, leaf.point, idx, w))
     curve_attr = None
     curve_vertex = np.zeros(0, dtype=np.int64)  # vertices of the time-sampled curves
     curve_vertex_total = 0
@@ -296,7 +296,7 @@ def build_stage(
             still = _define_curves(stage, STILL_CURVES_PATH, tree, chains.vertex[still_vertex], chains.count[still_chain])
             rest_pts = tree.node_position[chains.vertex[still_vertex]]
             still.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(rest_pts.astype(np.float32)))
-            pad = float(tree.node_radius[chains.vertex[still_vertex]].max()) + tol
+            pad = float(tree.node_radius[chains.vertex[still_vertex]].max())
             box = np.stack([rest_pts.min(axis=0) - pad, rest_pts.max(axis=0) + pad])
             still.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
             frame_box_parts.append(np.broadcast_to(box, (frames.shape[0], 2, 3)))
@@ -315,7 +315,7 @@ def build_stage(
             [np.min([p[:, 0] for p in frame_box_parts], axis=0), np.max([p[:, 1] for p in frame_box_parts], axis=0)],
             axis=1,
         )
-        root_box = _span_box(box, kept, 0.0 if tol is None else tol)
+        root_box = _span_box(box, kept)
     root_extent = root.CreateExtentAttr()
 
     anim_prim = anim.prim
@@ -504,7 +504,8 @@ class _JointAnimation:
     rest_rotation: np.ndarray  # (n, 4) world
     rest_local_rotation: np.ndarray  # (n, 4)
     rest_local_translation: np.ndarray  # (n, 3)
-    delta: np.ndarray  # (F, n, 4) rotation from rest
+    delta: np.ndarray  # (F, n, 4) rotation from rest, as USD shows it at every original frame
+    position: np.ndarray  # (F, n, 3) joint world positions, as USD shows them at every frame
     local_rotation: np.ndarray  # (F, n, 4) float32, sign-continuous in time
     local_translation: np.ndarray  # (F, n, 3) float32
     animated: np.ndarray  # joints in the SkelAnimation, skeleton order
@@ -590,11 +591,16 @@ def _joint_animation(
         kept, _ = _reduce_samples(proxy, kept, f, tol * 0.9, None if angle_tol is None else angle_tol * 0.9)
         kept, err = _reduce_samples(exact, kept, f, tol, angle_tol)
         err[0][kept], err[1][kept] = exact(kept, kept)  # rounding at the samples themselves
+    shown_delta, shown_position = delta, frames
+    if kept.shape[0] < f:  # what USD shows between the kept samples (bounds the skinned geometry)
+        w, shown_position, _, _, _ = _interpolated_world(levels, parent, lrot, ltr, kept, time_code, all_frames)
+        shown_delta = quat_multiply(w, quat_conjugate(q_rest)[None])
     return _JointAnimation(
         rest_rotation=q_rest,
         rest_local_rotation=rest_lr,
         rest_local_translation=rest_lt,
-        delta=delta,
+        delta=shown_delta,
+        position=shown_position,
         local_rotation=lrot.astype(np.float32),
         local_translation=ltr.astype(np.float32),
         animated=animated,
@@ -650,12 +656,12 @@ def _sign_continuous(q: np.ndarray) -> np.ndarray:
     return q * sign[..., None]
 
 
-def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol, frame):
-    """Errors at the given frames of the animation USD interpolates from the ``kept`` samples.
+def _interpolated_world(levels, parent, lrot, ltr, kept, time_code, frame):
+    """Joint world transforms at the given frames as USD interpolates them from the ``kept`` samples.
 
     Returns:
-        (position error [m], rotation error [rad]), each shape (len(frame),): the largest over
-        joints (compared with the simulated nodes) and curve points (linear in time).
+        (rotation (len(frame), n, 4), position [m] (len(frame), n, 3), a, b, s): the bracketing
+        samples ``a``, ``b`` of each frame and its interpolation parameter ``s``.
     """
     i = np.clip(np.searchsorted(kept, frame, side="right") - 1, 0, max(kept.shape[0] - 2, 0))
     a = kept[i]
@@ -674,6 +680,17 @@ def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, a
             wp = w[:, parent[nodes]]
             w[:, nodes] = quat_multiply(wp, rot[:, nodes])
             x[:, nodes] = x[:, parent[nodes]] + quat_rotate(wp, tr[:, nodes])
+    return w, x, a, b, s
+
+
+def _frame_error(levels, parent, lrot, ltr, kept, time_code, frames, q_target, angle_tol, frame):
+    """Errors at the given frames of the animation USD interpolates from the ``kept`` samples.
+
+    Returns:
+        (position error [m], rotation error [rad]), each shape (len(frame),): the largest over
+        joints (compared with the simulated nodes) and curve points (linear in time).
+    """
+    w, x, a, b, s = _interpolated_world(levels, parent, lrot, ltr, kept, time_code, frame)
     target = frames[frame]
     err_pos = np.linalg.norm(x - target, axis=-1).max(axis=1)
     curve = frames[a] + s[:, None, None] * (frames[b] - frames[a])
@@ -754,7 +771,7 @@ def _skinned_box(tree, frames, delta, point, joint_index, joint_weight, pad=None
     return out
 
 
-def _span_box(box: np.ndarray, kept: np.ndarray, pad: float) -> np.ndarray:
+def _span_box(box: np.ndarray, kept: np.ndarray) -> np.ndarray:
     """Boxes for the kept samples that hold every frame they interpolate over, shape (kept, 2, 3)."""
     if kept.shape[0] == box.shape[0]:
         out = box.copy()
@@ -767,8 +784,6 @@ def _span_box(box: np.ndarray, kept: np.ndarray, pad: float) -> np.ndarray:
         out = np.empty((kept.shape[0], 2, 3))
         out[:, 0] = np.minimum(np.concatenate([lo_i[:1], lo_i]), np.concatenate([lo_i, lo_i[-1:]]))
         out[:, 1] = np.maximum(np.concatenate([hi_i[:1], hi_i]), np.concatenate([hi_i, hi_i[-1:]]))
-    out[:, 0] -= pad
-    out[:, 1] += pad
     return out
 
 

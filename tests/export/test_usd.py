@@ -195,15 +195,20 @@ def test_curves_points_are_node_positions_at_every_frame(dense_motion, coarse_mo
             assert np.all(ext[0] <= pts.min(axis=0)) and np.all(ext[1] >= pts.max(axis=0))
 
 
-def test_root_extent_holds_animated_geometry_at_every_frame(coarse_motion):
-    stage, _ = baked(coarse_motion)
+@pytest.mark.parametrize("tol", [None, 5e-3])
+def test_root_extent_holds_animated_geometry_at_every_frame(tol, coarse_tree):
+    motion = sway_motion(coarse_tree, frame_count=30, frame_rate=30.0, amplitude=0.1)
+    stage, report = baked(motion, reduce_tolerance=tol)
+    assert (report.dropped_sample_count > 0) == (tol is not None)
     skel_query, skinning = skel_queries(stage)
     extent_attr = UsdGeom.Boundable(stage.GetDefaultPrim()).GetExtentAttr()
-    assert extent_attr.GetNumTimeSamples() == coarse_motion.frame_count
-    for k in range(coarse_motion.frame_count):
+    assert extent_attr.GetNumTimeSamples() == report.sample_count
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Tree/Curves"))
+    for k in range(motion.frame_count):  # every original frame, kept or interpolated
         ext = np.array(extent_attr.Get(Usd.TimeCode(k)))
-        for q in skinning.values():
-            pts = skinned(stage, skel_query, q, k)
+        shown = [skinned(stage, skel_query, q, k) for q in skinning.values()]
+        shown.append(np.array(curves.GetPointsAttr().Get(Usd.TimeCode(k))))
+        for pts in shown:
             assert np.all(ext[0] <= pts.min(axis=0) + 1e-6) and np.all(ext[1] >= pts.max(axis=0) - 1e-6)
 
 
