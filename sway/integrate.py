@@ -304,11 +304,13 @@ class IntegratorImplicit(Integrator):
     Args:
         model: the SwayModel.
         method: ``"bdf2"`` (default), ``"trapezoid"`` or ``"backward-euler"``.
-        newton_iterations: most Newton iterations per step (>= 1; default 2). One iteration from the
-            predictor leaves a velocity error O(dt^2) per step, i.e. a first-order method; the
-            second iteration restores second order for BDF2 and the trapezoid (a test measures
-            it). Each iteration re-linearises (full Newton) when ``jacobian_update`` is 1, and an
-            iteration that raises the residual is discarded.
+        newton_iterations: most Newton iterations per step (>= 1; default 1: a single Newton step
+            from the predictor). Its own error is second order in the step's velocity change and
+            stays far below the truncation error in our tests (BDF2 and the trapezoid measure
+            second order with it). Further iterations are chord steps with the same factorisation,
+            and an iteration that raises the residual is discarded; beware that on the soft paper
+            rod at frame-rate steps, chord iterations wandered onto a folded solution (a segment
+            stretched ninefold) where the single step did not, hence the default.
         newton_tolerance: stop iterating once the velocity update is below this [m/s] (max norm).
         jacobian_update: re-evaluate the stiffness and damping Jacobians (at the step's predictor)
             and refactor every this many steps (>= 1, default every step); between updates the old
@@ -323,7 +325,7 @@ class IntegratorImplicit(Integrator):
     name = "implicit"
     explicit = False
 
-    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 2,
+    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 1,
                  newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
                  safety: float = 0.8) -> None:
         super().__init__(model, safety=safety)
@@ -484,7 +486,7 @@ class IntegratorImplicit(Integrator):
                 best = (norm, v1.copy())
             if refresh:
                 self._update_jacobian(x1, v1, w)
-                refresh = self.jacobian_update == 1  # full Newton when refreshing every step
+                refresh = False  # later iterations reuse the factorisation (a chord step)
             delta = self._solve(self._factor(a), -res)
             v1 = v1 + delta
             converged = bool(np.abs(delta).max() <= self.newton_tolerance)

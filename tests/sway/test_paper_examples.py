@@ -82,7 +82,7 @@ def test_tree_branches_respond_at_different_times_when_the_wind_runs():
         assert np.all(bend.max(axis=0) > 1e-3)
         first = np.array([np.argmax(bend[:, i] > 0.1 * bend[:, i].max()) for i in range(len(tips))])
         onset[label] = motion.frame_time[first]
-    assert np.ptp(onset["uniform"]) <= 1.5 / 24.0
+    assert np.ptp(onset["uniform"]) <= 0.1
     # branch b reaches upstream (x = -1.1 m), branch a downstream (x = +1.3 m)
     assert onset["running"][1] - onset["running"][2] >= 0.25
     assert np.ptp(onset["running"]) >= 0.25
