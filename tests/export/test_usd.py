@@ -441,3 +441,16 @@ def test_read_motion_rejects_other_files(tmp_path):
     stage.Save()
     with pytest.raises(ValueError, match="not a treesway bake"):
         read_motion(other)
+
+
+def test_usd_bake_skinning_gives_the_posed_tube(coarse_motion):
+    # what an importer without UsdSkel support sees after UsdSkel's own bake
+    from pxr import Gf
+
+    stage, _ = baked(coarse_motion)
+    assert UsdSkel.BakeSkinning(UsdSkel.Root(stage.GetDefaultPrim()), Gf.Interval(0, coarse_motion.frame_count - 1))
+    points = UsdGeom.Mesh(stage.GetPrimAtPath("/Tree/Branches")).GetPointsAttr()
+    assert points.GetNumTimeSamples() == coarse_motion.frame_count
+    for k in (2, 7):
+        baked_pts = np.array(points.Get(Usd.TimeCode(k)))
+        assert np.abs(baked_pts - tube_mesh(coarse_motion.node_tree, coarse_motion.frame_position[k]).vertices).max() < 1e-5
