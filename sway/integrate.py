@@ -622,6 +622,7 @@ def simulate(
     start_state: Any = None,
     stretch_limit: float = 0.5,
     speed_limit: float | None = None,
+    wind_sampling: str = "step",
 ) -> Motion:
     """Simulate ``model`` in ``wind`` for ``duration`` seconds and return its Motion.
 
@@ -650,6 +651,11 @@ def simulate(
         start_state: a SwayState to start from (default ``model.rest_state()``).
         stretch_limit: largest relative segment stretch |l - l0| / l0 tolerated (> 0).
         speed_limit: largest node speed tolerated [m/s]; default ``max(100, 20 * wind.max_speed())``.
+        wind_sampling: ``"step"`` (default) evaluates the wind at every substep where the nodes
+            are; ``"frame"`` evaluates it at each frame's start and end times at the positions of
+            the frame's start and interpolates linearly in time in between (much cheaper for
+            :class:`~sway.wind.WindTurbulent` with many substeps; drops wind content above the
+            frames' Nyquist frequency).
 
     Returns:
         The Motion; ``settings`` records the model reading, integrator, step, wind and material.
@@ -668,6 +674,8 @@ def simulate(
     if speed_limit is None:
         speed_limit = max(100.0, 20.0 * float(getattr(wind, "max_speed", lambda: 0.0)()))
     speed_limit = _finite_number("speed_limit", speed_limit, allow_zero=False)
+    if wind_sampling not in ("step", "frame"):
+        raise ValueError(f"simulate wind_sampling must be 'step' or 'frame', got {wind_sampling!r}")
     if progress is not None and not callable(progress):
         raise TypeError(f"simulate progress must be callable(frames_done, frames_total), got {progress!r}")
 
@@ -724,6 +732,7 @@ def simulate(
         "wind": _plain(wind.to_dict()) if hasattr(wind, "to_dict") else str(wind),
         "wind_description": wind.describe() if hasattr(wind, "describe") else str(wind),
         "material": _plain(getattr(model, "material", None)),
+        "wind_sampling": wind_sampling,
     }
 
     if hasattr(integ, "reset"):
@@ -736,9 +745,13 @@ def simulate(
     failure: tuple[float, int, int, str] | None = None
     done = 1
     started = _time.perf_counter()
+    step_wind = wind
     for f in range(1, frame_total):
+        if wind_sampling == "frame":
+            step_wind = _WindFrameSampled(wind, t_start + (f - 1) / frame_rate, t_start + f / frame_rate,
+                                          state_a.position)
         for s in range(substeps):
-            integ.step(state_a, state_b, wind, h)
+            integ.step(state_a, state_b, step_wind, h)
             state_a, state_b = state_b, state_a
             v = state_a.velocity
             vmax = max(float(v.max()), -float(v.min()))
@@ -782,6 +795,23 @@ def simulate(
     return Motion(node_tree=model.node_tree, frame_time=frame_time, frame_position=frames[:done],
                   frame_rate=frame_rate, status=SwayStatus.DIVERGED, message=message, fail_time=fail_time,
                   fail_node=fail_node, max_stretch=max_stretch, settings=settings)
+
+
+class _WindFrameSampled(Wind):
+    """A wind sampled at one frame's two ends (at fixed points) and interpolated linearly in time."""
+
+    name = "frame-sampled"
+
+    def __init__(self, wind: Wind, t0: float, t1: float, position: np.ndarray) -> None:
+        self._t0 = t0
+        self._span = t1 - t0
+        x = np.array(position, dtype=np.float64)
+        self._w0 = np.array(wind.velocity(t0, x), dtype=np.float64)
+        self._dw = np.array(wind.velocity(t1, x), dtype=np.float64) - self._w0
+
+    def velocity(self, time: float, position: np.ndarray) -> np.ndarray:
+        s = min(max((float(time) - self._t0) / self._span, 0.0), 1.0)
+        return self._w0 + s * self._dw
 
 
 def _advice(model: Any, integ: Any, h: float) -> str:

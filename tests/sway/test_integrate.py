@@ -292,3 +292,27 @@ def test_max_angular_frequency_agrees_with_dense_eigenvalues(rod):
     M = np.repeat(rod.node_mass, 3)[free]
     lam = scipy.linalg.eigh(K, np.diag(M), eigvals_only=True)
     assert max_angular_frequency(rod) == pytest.approx(math.sqrt(lam[-1]), rel=1e-8)
+
+
+def test_frame_sampled_wind_is_close_to_exact_and_cheaper_in_calls(rod):
+    """wind_sampling="frame": the turbulent wind is evaluated twice per frame instead of every
+    substep, and the motion stays close to the exact one."""
+    calls = []
+
+    class Counting(WindTurbulent):
+        def velocity(self, time, position):
+            calls.append(time)
+            return super().velocity(time, position)
+
+    # eddies down to 2 m at 6 m/s: wind content up to 3 Hz, well below the 12 Hz frame Nyquist
+    wind = Counting(rng=3, mean_speed=6.0, length_scale=10.0, min_length=2.0, mode_count=32, ramp=0.5)
+    exact = simulate(rod, wind, integrator="verlet", duration=0.5)
+    n_exact = len(calls)
+    calls.clear()
+    sampled = simulate(rod, wind, integrator="verlet", duration=0.5, wind_sampling="frame")
+    assert len(calls) == 2 * (sampled.frame_count - 1) < n_exact / 10
+    err = np.abs(sampled.displacement() - exact.displacement()).max()
+    assert err < 0.05 * np.abs(exact.displacement()).max()
+    assert sampled.settings["wind_sampling"] == "frame"
+    with pytest.raises(ValueError, match="wind_sampling"):
+        simulate(rod, wind, duration=0.1, wind_sampling="node")
