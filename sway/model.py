@@ -98,8 +98,8 @@ class AxialMode(str, Enum):
 
     PHYSICAL = "physical"  # EA / l: explicit steps ~ l / sqrt(E/rho)
     SOFTENED = "softened"  # min(EA/l, axial_softening * 16 EI / l^3): bending-limited steps
-    # softened springs plus the length constraint SwayModel.project_lengths, which the integrator
-    # applies after each step (IntegratorX checks model.axial is AxialMode.INEXTENSIBLE)
+    # softened springs plus the length constraint SwayModel.project_lengths, for an integrator to
+    # apply after each step when model.axial is INEXTENSIBLE (the model itself cannot enforce it)
     INEXTENSIBLE = "inextensible"
 
 
