@@ -241,7 +241,7 @@ class IntegratorVerlet(Integrator):
 
     def _start_forces(self, t: float, x0: np.ndarray, wind: Wind) -> tuple[np.ndarray, np.ndarray]:
         c = self._cache
-        if c is not None and c[0] == t and c[2] is wind and np.array_equal(c[1], x0):
+        if c is not None and abs(c[0] - t) <= 1e-9 * (1.0 + abs(t)) and c[2] is wind and np.array_equal(c[1], x0):
             return c[3], c[4]
         return self.model.internal_force(x0), wind.velocity(t, x0)
 
@@ -791,7 +791,7 @@ def simulate(
                       frame_rate=frame_rate, status=SwayStatus.OK, max_stretch=max_stretch, settings=settings)
     fail_time, fail_frame, fail_node, what = failure
     message = (f"simulation diverged at t = {fail_time:.6g} s (while computing frame {fail_frame}) at node "
-               f"{fail_node}: {what}. Try: {_advice(model, integ, h)}")
+               f"{fail_node}: {what}. Try: {_advice(model, integ, h, 'stretched' in what)}")
     return Motion(node_tree=model.node_tree, frame_time=frame_time, frame_position=frames[:done],
                   frame_rate=frame_rate, status=SwayStatus.DIVERGED, message=message, fail_time=fail_time,
                   fail_node=fail_node, max_stretch=max_stretch, settings=settings)
@@ -814,7 +814,7 @@ class _WindFrameSampled(Wind):
         return self._w0 + s * self._dw
 
 
-def _advice(model: Any, integ: Any, h: float) -> str:
+def _advice(model: Any, integ: Any, h: float, stretched: bool) -> str:
     tips = []
     if getattr(integ, "explicit", True):
         try:
@@ -824,10 +824,14 @@ def _advice(model: Any, integ: Any, h: float) -> str:
             tips.append(f"a smaller step dt (this run used {h:.3g} s)")
         tips.append("the implicit integrator (integrator='implicit')")
     else:
-        tips.append(f"a smaller step dt (this run used {h:.3g} s) or more Newton iterations "
-                    f"(integrator_options={{'newton_iterations': 4}})")
+        tips.append(f"a smaller step dt (this run used {h:.3g} s) or the more strongly damped backward "
+                    f"Euler scheme (integrator_options={{'method': 'backward-euler'}})")
     reading = getattr(model, "reading", None)
     if reading is not None and str(getattr(reading, "value", reading)).lower() == "literal":
-        tips.append("the balanced model reading (the literal reading is unstable at rest)")
-    tips.append("a stiffer material or an inextensible/softened axial setting if segments stretch")
+        tips.append("the balanced model reading (reading='balanced'; the literal reading is unstable at rest)")
+    axial = getattr(model, "axial", None)
+    if axial is not None and str(getattr(axial, "value", axial)).lower() == "physical":
+        tips.append("the softened axial stiffness (axial='softened'), whose explicit step is set by bending")
+    if stretched:
+        tips.append("a stiffer material or a gentler wind (segments stretched)")
     return "; ".join(tips) + "."

@@ -316,3 +316,16 @@ def test_frame_sampled_wind_is_close_to_exact_and_cheaper_in_calls(rod):
     assert sampled.settings["wind_sampling"] == "frame"
     with pytest.raises(ValueError, match="wind_sampling"):
         simulate(rod, wind, duration=0.1, wind_sampling="node")
+
+
+def test_literal_reading_buckles_and_the_message_points_to_balanced():
+    """The paper's literal reading is unstable at rest: a 1 um nudge of the tip grows until the run
+    is stopped, and the message suggests the balanced reading; the balanced rod stays put."""
+    literal = build_model(cantilever(segment_count=9), gravity=False, reading="literal")
+    start = literal.rest_state()
+    start.position[-1, 0] += 1e-6
+    m = simulate(literal, WindCalm(), duration=1.0, start_state=start)
+    assert m.status is SwayStatus.DIVERGED and "balanced" in m.message
+    balanced = build_model(cantilever(segment_count=9), gravity=False)
+    ok = simulate(balanced, WindCalm(), duration=1.0, start_state=start)
+    assert ok.ok and np.abs(ok.displacement()).max() < 2e-6
