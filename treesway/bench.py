@@ -297,18 +297,32 @@ def _cantilever_rows(segments: list[int], step_cap: int, say: Callable[[str], No
 
 
 def _tree_rows(preset: str, budgets: list[int], duration: float, ref_dt: float, implicit_dts: list[float],
-               explicit_step_cap: int, say: Callable[[str], None]) -> tuple[list[BenchRow], dict]:
+               explicit_step_cap: int, say: Callable[[str], None],
+               twig_length_cutoff: float | None = None) -> tuple[list[BenchRow], dict]:
     from treesway.pipeline import grow_tree_report  # the pipeline grows presets (treesway imports all)
 
     wind = WindTurbulent(mean_speed=6.0, intensity=0.25, length_scale=8.0, seed=7, ramp=0.5)
     material = Material()
-    trees = []
+    trees, models, skipped = [], {}, []
     for budget in budgets:
-        rep = grow_tree_report(preset, placement=NodePlacement(node_budget=budget, max_segment_length=0.05))
+        # the full run shortens the twig cutoff so its finest budget really places 2 000 nodes
+        rep = grow_tree_report(preset, placement=NodePlacement(node_budget=budget, max_segment_length=0.05,
+                                                               twig_length_cutoff=twig_length_cutoff))
+        t0 = time.perf_counter()
+        try:
+            model = build_model(rep.tree, material)
+        except ValueError as exc:  # e.g. SagFreeError: a placement the model cannot build is a row, not a crash
+            skipped.append(BenchRow(preset, "trajectory", "model", rep.tree.node_count, math.nan, math.nan,
+                                    time.perf_counter() - t0, None, "skipped", f"build_model failed: {str(exc)[:90]}"))
+            say(f"  {preset} {rep.tree.node_count} nodes: build_model failed ({str(exc)[:60]})")
+            continue
         trees.append(rep.tree)
+        models[id(rep.tree)] = (model, time.perf_counter() - t0)
+    if not trees:
+        raise RuntimeError(f"bench: no placement of preset {preset!r} could be built: {skipped[-1].note}")
     trees.sort(key=lambda t: t.node_count)
     finest = trees[-1]
-    ref_model = build_model(finest, material)
+    ref_model = models[id(finest)][0]
     say(f"  {preset}: reference {finest.node_count} nodes, implicit dt {ref_dt:.3g} s over {duration:g} s")
     ref = simulate(ref_model, wind, integrator="implicit", duration=duration, frame_rate=24.0, dt=ref_dt)
     ref.raise_for_status()
@@ -319,7 +333,7 @@ def _tree_rows(preset: str, budgets: list[int], duration: float, ref_dt: float, 
     info = {"reference_nodes": finest.node_count, "reference_dt": ref_dt, "sway_rms_m": amp,
             "reference_vs_double_step": rms_half / amp, "duration": duration, "wind": wind.describe(),
             "reference_wall_per_second": ref.settings["wall_time"] / duration}
-    rows: list[BenchRow] = []
+    rows: list[BenchRow] = list(skipped)
 
     def add(tree, name, dt, motion, setup, note=""):
         wall = float(motion.settings["wall_time"])
@@ -334,9 +348,7 @@ def _tree_rows(preset: str, budgets: list[int], duration: float, ref_dt: float, 
             + (f" ({note})" if note else ""))
 
     for tree in trees:
-        t0 = time.perf_counter()
-        model = build_model(tree, material)
-        model_seconds = time.perf_counter() - t0
+        model, model_seconds = models[id(tree)]
         for dt in implicit_dts:
             if tree is finest and abs(dt - ref_dt) < 1e-12:
                 continue
@@ -456,6 +468,7 @@ def _plot_speed_accuracy(rows: list[BenchRow], path: Path, machine: str) -> None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     panels = [("f1", "cantilever: relative error of f1"), ("trajectory", "tree in turbulent wind: RMS trajectory error / RMS sway")]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4), dpi=80)
@@ -463,12 +476,15 @@ def _plot_speed_accuracy(rows: list[BenchRow], path: Path, machine: str) -> None
         ok = [r for r in rows if r.metric == metric and r.status == "ok" and r.error is not None and r.wall_per_second > 0]
         pts = [(r.wall_per_second, max(r.error, 1e-9)) for r in ok]
         for method in METHOD_STYLE:
-            mine = sorted([r for r in ok if r.method == method], key=lambda r: r.wall_per_second)
-            if not mine:
-                continue
             color, marker = METHOD_STYLE[method]
-            ax.plot([r.wall_per_second for r in mine], [max(r.error, 1e-9) for r in mine], marker=marker, color=color,
-                    linestyle="-", linewidth=0.8, markersize=5, label=method)
+            mine = [r for r in ok if r.method == method]
+            # one line per method and node count, through its step sizes (and modal cutoffs)
+            for i, n in enumerate(sorted({r.node_count for r in mine})):
+                grp = sorted([r for r in mine if r.node_count == n], key=lambda r: r.wall_per_second)
+                ax.plot([r.wall_per_second for r in grp], [max(r.error, 1e-9) for r in grp], marker=marker,
+                        color=color, linestyle="-", linewidth=0.8, markersize=5, label=method if i == 0 else None)
+                ax.annotate(f"{n}", (grp[0].wall_per_second, max(grp[0].error, 1e-9)), textcoords="offset points",
+                            xytext=(-4, 5), fontsize=6, color=color, ha="right")
         if pts:
             front = pareto_front(pts)
             fx = [pts[i][0] for i in front]
@@ -477,7 +493,9 @@ def _plot_speed_accuracy(rows: list[BenchRow], path: Path, machine: str) -> None
             ax.scatter(fx, fy, s=110, facecolors="none", edgecolors="black", linewidths=1.0)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("wall time per simulated second [s/s]")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("wall time per simulated second [s/s]  (numbers: node count)")
         ax.set_ylabel("relative error")
         ax.set_title(title, fontsize=10)
         ax.grid(True, which="both", alpha=0.25)
@@ -494,6 +512,7 @@ def _plot_stability(points: list[StabilityPoint], bounds: list[StabilityBoundary
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     methods = [m for m in ("symplectic-euler", "verlet", "literal", "implicit") if any(p.method == m for p in points)]
     fig, axes = plt.subplots(1, len(methods), figsize=(3.2 * len(methods), 3.6), dpi=80, sharey=True)
@@ -505,13 +524,15 @@ def _plot_stability(points: list[StabilityPoint], bounds: list[StabilityBoundary
         ax.scatter([p.spacing for p in st], [p.dt for p in st], marker="o", color="tab:green", s=22, label="stable")
         ax.scatter([p.spacing for p in dv], [p.dt for p in dv], marker="x", color="tab:red", s=26, label="diverged")
         pred = sorted({(p.spacing, p.predicted_limit) for p in mine})
-        ax.plot([s for s, _ in pred], [v for _, v in pred], color="black", linewidth=1.0, label="predicted 2/omega_max")
+        ax.plot([s for s, _ in pred], [v for _, v in pred], color="black", linewidth=1.0,
+                label="predicted 2/omega_max" + (" (balanced)" if method == "literal" else ""))
         mb = sorted([(b.spacing, b.measured) for b in bounds if b.method == method])
         if mb:
-            ax.plot([s for s, _ in mb], [v for _, v in mb], color="tab:blue", linestyle="--", marker="_", markersize=12,
-                    linewidth=1.0, label="measured boundary")
+            ax.plot([s for s, _ in mb], [v for _, v in mb], color="tab:blue", linestyle="--", marker="D", markersize=6,
+                    markerfacecolor="none", linewidth=1.0, label="measured boundary (bisection)")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("node spacing [m]")
         title = {"literal": "literal reading (semi-implicit Euler)", "symplectic-euler": "semi-implicit Euler",
                  "verlet": "velocity Verlet", "implicit": "implicit (BDF2)"}[method]
@@ -564,14 +585,14 @@ def _targets(rows: list[BenchRow], bounds: list[StabilityBoundary], tree_info: d
                 f = min(full_ok, key=lambda r: r.wall_per_second)
                 entry.update({"full_method": f.method, "full_dt": f.dt, "full_error": f.error,
                               "full_wall_per_second": f.wall_per_second,
-                              "speedup_same_error": f.wall_per_second / m.wall_per_second,
+                              "speedup_vs_cheapest_full_within_5pct": f.wall_per_second / m.wall_per_second,
                               "speedup_10s_bake": (f.setup_seconds + 10 * f.wall_per_second)
                               / (m.setup_seconds + 10 * m.wall_per_second)})
             if frame_step:
                 f = frame_step[0]
                 entry["speedup_vs_implicit_at_frame_step"] = f.wall_per_second / m.wall_per_second
                 entry["implicit_frame_step_error"] = f.error
-            entry["met"] = bool(m.error < 0.05 and entry.get("speedup_same_error", 0) >= 10)
+            entry["met"] = bool(m.error < 0.05 and entry.get("speedup_vs_cheapest_full_within_5pct", 0) >= 10)
             out["modal_2000"] = entry
     se = [b for b in bounds if b.method == "symplectic-euler"]
     if se:
@@ -639,14 +660,15 @@ def run_bench(output_dir: str | os.PathLike, *, quick: bool = False,
     say(f"treesway bench ({'quick' if quick else 'full'}) on {machine}")
     if quick:
         rows = _cantilever_rows([6, 12], step_cap=600, say=say, implicit_dts=(1 / 24, 1 / 96), max_duration=0.5)
-        tree_rows, tree_info = _tree_rows(preset, [25, 60], duration=1.5, ref_dt=1 / 96, implicit_dts=[1 / 24],
+        tree_rows, tree_info = _tree_rows(preset, [250], duration=1.0, ref_dt=1 / 96, implicit_dts=[1 / 24],
                                           explicit_step_cap=400, say=say)
         points, bounds = _stability([4, 8], [0.5, 0.95, 1.05, 2.0], steps=300, literal_time=0.3,
                                     bisect_segments=[8], say=say)
     else:
         rows = _cantilever_rows([6, 12, 24, 48], step_cap=6000, say=say)
         tree_rows, tree_info = _tree_rows(preset, [250, 700, 2000], duration=3.0, ref_dt=1 / 240,
-                                          implicit_dts=[1 / 24, 1 / 48, 1 / 96], explicit_step_cap=3000, say=say)
+                                          implicit_dts=[1 / 24, 1 / 48, 1 / 96], explicit_step_cap=3000, say=say,
+                                          twig_length_cutoff=0.05)
         points, bounds = _stability([4, 8, 16, 32], [0.25, 0.5, 0.9, 0.98, 1.02, 1.1, 2.0, 4.0], steps=1000,
                                     literal_time=1.0, bisect_segments=[4, 8, 16, 32], say=say)
     rows = rows + tree_rows
