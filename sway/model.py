@@ -376,7 +376,10 @@ class SwayModel:
         w = self._work
         w["scatter"] = scatter
         # one matvec for the three components: block diagonal over (x | y | z) of the columns
-        w["scatter3"] = sp.block_diag([scatter] * 3, format="csr")
+        # rows reordered node-major (3 node + c), so the product is the (N, 3) force array itself
+        block = sp.block_diag([scatter] * 3, format="csr")
+        node_major = (np.arange(3)[None, :] * n + np.arange(n)[:, None]).reshape(-1)
+        w["scatter3"] = block[node_major].tocsr()
         rows_ext = n + v
         w["lc3"] = np.concatenate([link_child + c * rows_ext for c in range(3)])
         w["lp3"] = np.concatenate([link_parent + c * rows_ext for c in range(3)])
@@ -464,9 +467,10 @@ class SwayModel:
         np.subtract(w["seg_l0"], length[:s_real], out=tmp)
         tmp *= w["seg_k"]
         np.multiply(tmp, unit[:, :s_real], out=col[:, 2 * p:])
+        force = (w["scatter3"] @ col.reshape(-1)).reshape(n, 3)
         if out is None:
-            out = np.empty((n, 3))
-        out.T[...] = (w["scatter3"] @ col.reshape(-1)).reshape(3, n)
+            return force
+        np.copyto(out, force)
         return out
 
     def internal_force(self, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
