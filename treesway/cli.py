@@ -477,11 +477,16 @@ def _cmd_presets(ns, say) -> int:
 
 
 def _cmd_bench(ns, say) -> int:
-    try:
-        import treesway.bench as bench
-    except ImportError:
-        raise _RunFailed("treesway bench is not available in this build (treesway.bench is missing)") from None
-    return int(bench.run_bench(quick=ns.quick, output_dir=ns.output, quiet=ns.quiet) or 0)
+    from treesway.bench import run_bench
+
+    def note(line: str) -> None:  # one line per measurement, on stderr (the table goes to stdout)
+        if not ns.quiet:
+            print(line, file=sys.stderr, flush=True)
+
+    result = run_bench(ns.output, quick=ns.quick, progress=note)
+    say(result.table.rstrip())
+    say("wrote " + ", ".join(str(p) for p in result.files.values()) + f" ({result.seconds:.1f} s)")
+    return EXIT_OK
 
 
 _COMMANDS = {

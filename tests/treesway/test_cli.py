@@ -329,3 +329,26 @@ def test_bench_bad_output_folder(tmp_path, capsys):
     code, _, err = run(capsys, "bench", "--quick", "-o", str(blocker))
     assert code in (EXIT_FAILED, EXIT_USAGE)
     one_line_error(err, command="bench")
+
+
+def test_bench_wiring_passes_flags_and_prints_the_table(tmp_path, capsys, monkeypatch):
+    # The bench itself (quick mode, ~20 s) is tested in tests/treesway/test_bench.py; here only the
+    # command's wiring: flags reach run_bench, the table goes to stdout, progress lines to stderr.
+    import treesway.bench as bench
+
+    seen = {}
+
+    def fake_run_bench(output_dir, *, quick=False, progress=None, **_):
+        seen.update(output_dir=output_dir, quick=quick)
+        progress("measuring something")
+        path = Path(output_dir) / "speed_vs_accuracy.png"
+        return type("R", (), {"table": "method  error\nmodal   0.01\n", "files": {"png": path}, "seconds": 1.5})()
+
+    monkeypatch.setattr(bench, "run_bench", fake_run_bench)
+    code, out, err = run(capsys, "bench", "--quick", "-o", str(tmp_path / "b"))
+    assert code == EXIT_OK
+    assert seen == {"output_dir": str(tmp_path / "b"), "quick": True}
+    assert "modal   0.01" in out and "speed_vs_accuracy.png" in out
+    assert "measuring something" in err
+    code, out, err = run(capsys, "bench", "-o", str(tmp_path / "c"), "--quiet")
+    assert code == EXIT_OK and seen["quick"] is False and err == "" and out == ""
