@@ -362,6 +362,9 @@ class IntegratorModal:
         self._osc = ModalOscillators(modes.omega, zeta)
         self._rest_load = self._phi @ self._rest_force
         self._wind_cache: tuple[Any, float, np.ndarray] | None = None
+        self._step_cache: dict[float, tuple] = {}
+        self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the drag at both ends
+        self._ff = np.empty((2, 3 * n))
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
@@ -421,6 +424,24 @@ class IntegratorModal:
         v = np.asarray(state.velocity, dtype=float).reshape(-1)
         return self._phi_m @ u, self._phi_m @ v
 
+    def _coefficients(self, dt: float) -> np.ndarray:
+        """Step map as one (2k, 4k) matrix acting on ``[q, q', f0, f1]`` (cached per step size)."""
+        hit = self._step_cache.get(dt)
+        if hit is None:
+            a, b0, b1 = self._osc.propagator(dt)
+            k = self.modes.mode_count
+            eye = np.eye(k)
+            hit = np.block([
+                [eye * a[:, 0, 0], eye * a[:, 0, 1], eye * b0[:, 0], eye * b1[:, 0]],
+                [eye * a[:, 1, 0], eye * a[:, 1, 1], eye * b0[:, 1], eye * b1[:, 1]],
+            ]) if k <= 64 else None
+            # Few modes: one small dense product is cheapest. Many: keep the O(k) diagonal form.
+            hit = (hit, a, b0, b1)
+            if len(self._step_cache) > 8:
+                self._step_cache.clear()
+            self._step_cache[dt] = hit
+        return hit
+
     def step(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (positions, velocities, time).
 
@@ -429,29 +450,33 @@ class IntegratorModal:
         """
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive finite step in seconds, got {dt!r}")
+        dt = float(dt)
         t0 = float(state_in.time)
-        t1 = t0 + float(dt)
-        x = np.asarray(state_in.position, dtype=float)
-        v = np.asarray(state_in.velocity, dtype=float)
-        q, qd = self.modal_coordinates(state_in)
+        t1 = t0 + dt
+        x = state_in.position
+        v = state_in.velocity
+        n = self._rest.shape[0]
+        uv = self._uv
+        np.subtract(x, self._rest, out=uv[0].reshape(n, 3))
+        uv[1] = v.reshape(-1)
+        qq = self._phi_m @ uv.T  # (k, 2): projections of u and v
         w0 = self._wind_at_rest(wind, t0)
         w1 = self._wind_at_rest(wind, t1)
-        f0 = self._phi @ np.asarray(self.model.drag_force(x, v, w0), dtype=float).reshape(-1) + self._rest_load
-        f1 = self._phi @ np.asarray(self.model.drag_force(x, v, w1), dtype=float).reshape(-1) + self._rest_load
-        q, qd = self._osc.step(q, qd, f0, f1, float(dt))
-        n = self._rest.shape[0]
-        _write_state(state_out, t1, self._rest + (q @ self._phi).reshape(n, 3), (qd @ self._phi).reshape(n, 3))
-
-
-def _write_state(state: Any, time: float, position: np.ndarray, velocity: np.ndarray) -> None:
-    """Write into a SwayState in place where its arrays allow it, else replace its fields."""
-    try:
-        state.position[...] = position
-        state.velocity[...] = velocity
-    except (ValueError, TypeError, AttributeError):
-        object.__setattr__(state, "position", position)
-        object.__setattr__(state, "velocity", velocity)
-    object.__setattr__(state, "time", time)
+        ff = self._ff
+        ff[0] = self.model.drag_force(x, v, w0).reshape(-1)
+        ff[1] = self.model.drag_force(x, v, w1).reshape(-1)
+        gen = self._phi @ ff.T + self._rest_load[:, None]  # (k, 2): generalised loads at both ends
+        dense, a, b0, b1 = self._coefficients(dt)
+        if dense is not None:
+            z = dense @ np.concatenate([qq[:, 0], qq[:, 1], gen[:, 0], gen[:, 1]])
+            k = self.modes.mode_count
+            q, qd = z[:k], z[k:]
+        else:
+            q, qd = self._osc.step(qq[:, 0], qq[:, 1], gen[:, 0], gen[:, 1], dt)
+        out = np.stack([q, qd]) @ self._phi  # (2, 3n)
+        np.add(self._rest, out[0].reshape(n, 3), out=state_out.position)
+        state_out.velocity[...] = out[1].reshape(n, 3)
+        state_out.time = t1
 
 
 register_integrator("modal", IntegratorModal)
