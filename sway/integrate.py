@@ -394,29 +394,51 @@ class IntegratorImplicit(Integrator):
         return blocks
 
     def _update_jacobian(self, x: np.ndarray, v: np.ndarray, w: np.ndarray) -> None:
-        self._K = sp.csr_matrix(self.model.stiffness_matrix(x))
+        K = self.model.stiffness_matrix(x)
+        K = K if getattr(K, "format", None) == "csr" else sp.csr_matrix(K)
+        if not K.has_sorted_indices:
+            K = K.sorted_indices()
+        self._K = K
         self._C_blocks = self._velocity_jacobian(x, v, w)
         self._lu = {}
         self._steps_since_update = 0
+
+    def _pattern(self, K: sp.csr_matrix) -> tuple:
+        """Map of K's, C's and M's entries into the CSC data of ``A = M + a C + a^2 K`` on the free
+        dofs (leaves first), built once per sparsity pattern of K (the model's is constant)."""
+        cached = getattr(self, "_pattern_cache", None)
+        if (cached is not None and cached[0].shape == K.indptr.shape and np.array_equal(cached[0], K.indptr)
+                and np.array_equal(cached[1], K.indices)):
+            return cached
+        n = self._node_count
+        k_rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
+        node = np.arange(n)
+        br = (3 * node[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2).reshape(-1)
+        bc = (3 * node[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1).reshape(-1)
+        rows = np.concatenate([k_rows, br, np.arange(3 * n)])
+        cols = np.concatenate([K.indices, bc, np.arange(3 * n)])
+        r = self._dof_slot[rows]
+        c = self._dof_slot[cols]
+        keep = np.flatnonzero((r >= 0) & (c >= 0))
+        size = self._dof_order.size
+        key = c[keep].astype(np.int64) * size + r[keep]  # column-major: sorted keys are CSC order
+        uniq, inverse = np.unique(key, return_inverse=True)
+        indices = (uniq % size).astype(np.int32)
+        indptr = np.searchsorted(uniq // size, np.arange(size + 1)).astype(np.int32)
+        cached = (K.indptr.copy(), K.indices.copy(), keep, inverse.reshape(-1), indices, indptr, uniq.size)
+        self._pattern_cache = cached
+        return cached
 
     def _factor(self, a: float) -> Any:
         lu = self._lu.get(a)
         if lu is not None:
             return lu
-        n = self._node_count
-        K = self._K.tocoo()
-        node = np.arange(n)
-        # C blocks and M as coo entries
-        br = (3 * node[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
-        bc = (3 * node[:, None, None] + np.arange(3)[None, None, :]).repeat(3, axis=1)
-        rows = np.concatenate([K.row, br.reshape(-1), np.arange(3 * n)])
-        cols = np.concatenate([K.col, bc.reshape(-1), np.arange(3 * n)])
-        data = np.concatenate([(a * a) * K.data, a * self._C_blocks.reshape(-1), self._mass3])
-        r = self._dof_slot[rows]
-        c = self._dof_slot[cols]
-        keep = (r >= 0) & (c >= 0)
+        K = self._K
+        _, _, keep, inverse, indices, indptr, nnz = self._pattern(K)
+        values = np.concatenate([(a * a) * K.data, a * self._C_blocks.reshape(-1), self._mass3])[keep]
+        data = np.bincount(inverse, weights=values, minlength=nnz)
         size = self._dof_order.size
-        A = sp.csc_matrix((data[keep], (r[keep], c[keep])), shape=(size, size))
+        A = sp.csc_matrix((data, indices, indptr), shape=(size, size))
         lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.1, options={"SymmetricMode": True})
         self._lu[a] = lu
         self.factorizations += 1
