@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
-import math
 import pstats
 import sys
 import time
@@ -76,12 +75,19 @@ def preset_tree(node_budget: int):
         from growth.turtle import interpret
     except ImportError as exc:  # growth not finished: fall back
         return None, f"growth presets unavailable ({exc})"
-    for name in ("broadleaf", "poplar", "conifer", *preset_names()):
+    last = "no presets"
+    for name in ("broadleaf", "conifer", "poplar", *preset_names()):
         try:
             lsys = load_preset(name)
             word = derive(lsys)
             skeleton = interpret(word, lsys.turtle)
-            tree = place_nodes(skeleton, NodePlacement(node_budget=node_budget))
+            size = float(np.linalg.norm(skeleton.point_position - skeleton.point_position[0], axis=1).max())
+            # fine placement (every twig carries nodes) up to the budget
+            tree = place_nodes(skeleton, NodePlacement(max_segment_length=size / 100, twig_radius_cutoff=1e-9,
+                                                       twig_length_cutoff=1e-9, node_budget=node_budget))
+            if tree.node_count < 0.9 * node_budget:
+                last = f"{name}: only {tree.node_count} nodes"
+                continue
             return tree, f"preset {name!r} ({skeleton.point_count} skeleton points -> {tree.node_count} nodes)"
         except Exception as exc:  # noqa: BLE001 - try the next preset, report why at the end
             last = f"{name}: {exc}"
@@ -105,9 +111,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small trees and few steps")
     parser.add_argument("--profile", action="store_true", help="profile explicit steps on the 10 000-node tree")
+    parser.add_argument("--sections", default="steps,breakdown,bake,drift",
+                        help="comma-separated subset of steps,breakdown,bake,drift (default all)")
     args = parser.parse_args(argv)
+    sections = set(args.sections.split(","))
+    bad = sections - {"steps", "breakdown", "bake", "drift"}
+    if bad:
+        parser.error(f"unknown --sections {sorted(bad)}")
 
     sizes = [100, 1000, 10_000] if args.quick else [100, 1000, 10_000, 100_000]
+    if "steps" not in sections:
+        sizes = []
     print("sway integrator benchmark (one process, numpy/scipy as installed; wind: uniform gust 5 m/s)")
     print(f"{'nodes':>8} {'integrator':>18} {'dt [s]':>10} {'us/step':>12} {'node-steps/s':>14}")
     wind = WindGust(speed=5.0)
@@ -116,8 +130,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         model = build_model(tree, gravity=False)
         build = time.perf_counter() - t0
-        for cls, opts in ((IntegratorSymplecticEuler, {}), (IntegratorVerlet, {}), (IntegratorImplicit, {}),
-                          (IntegratorImplicit, {"newton_iterations": 1})):
+        for cls, opts in ((IntegratorSymplecticEuler, {}), (IntegratorVerlet, {}), (IntegratorImplicit, {})):
             integ = cls(model, **opts)
             if integ.explicit:
                 dt = integ.stable_step()
@@ -126,11 +139,21 @@ def main(argv=None) -> int:
                 dt = 1.0 / 24.0
                 steps = max(2, min(20, int(2e5 // n))) if not args.quick else 2
             per = time_steps(integ, model, wind, dt, steps)
-            label = integ.name + ("" if not opts else "/1 newton")
+            label = integ.name
             print(f"{n:>8} {label:>18} {dt:>10.3g} {per * 1e6:>12.1f} {n / per:>14.3g}")
         print(f"{n:>8} {'(build_model)':>18} {'':>10} {build * 1e6:>12.0f}")
 
     # turbulent wind cost
+    if sections & {"breakdown"} or args.profile:
+        breakdown(args, wind)
+    if "bake" in sections:
+        bake(args)
+    if "drift" in sections:
+        drift(args)
+    return 0
+
+
+def breakdown(args, wind) -> None:
     tree = synthetic_tree(10_000)
     model = build_model(tree, gravity=False)
     for modes in (64, 128):
@@ -140,6 +163,30 @@ def main(argv=None) -> int:
         for _ in range(5):
             turb.velocity(1.0, x)
         print(f"WindTurbulent, {modes} modes, 10 000 points: {(time.perf_counter() - t0) / 5 * 1e3:.2f} ms per evaluation")
+
+    # where the time of one step goes (10 000 nodes)
+    x = model.rest_position
+    v = np.zeros_like(x)
+    wv = np.asarray(wind.velocity(0.0, x))
+    integ = IntegratorImplicit(model)
+    integ._update_jacobian(x, v, wv)
+    parts = {
+        "model.internal_force": lambda: model.internal_force(x),
+        "model.drag_force": lambda: model.drag_force(x, v, wv),
+        "model.damping_force": lambda: model.damping_force(v),
+        "wind.velocity (gust)": lambda: wind.velocity(0.0, x),
+        "model.stiffness_matrix": lambda: model.stiffness_matrix(x),
+        "implicit: assemble + splu": lambda: (integ._lu.clear(), integ._factor(1.0 / 24.0)),
+        "implicit: triangular solves": lambda: integ._solve(integ._factor(1.0 / 24.0), v),
+    }
+    print("where the time goes, 10 000 nodes (ms per call):")
+    for label, fn in parts.items():
+        fn()
+        reps = 3 if "stiffness" in label or "splu" in label else 20
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        print(f"    {label:<30} {(time.perf_counter() - t0) / reps * 1e3:9.2f}")
 
     if args.profile:
         integ = IntegratorSymplecticEuler(model)
@@ -151,7 +198,9 @@ def main(argv=None) -> int:
         pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(12)
         print(out.getvalue())
 
-    # bake: 10 s at 24 fps of a 2000-node tree
+
+def bake(args) -> None:
+    """10 s at 24 fps of a 2000-node tree (a preset if growth has them)."""
     tree, origin = preset_tree(2000)
     if tree is None:
         print(f"bake: {origin}; using a synthetic 2000-node tree")
@@ -160,16 +209,19 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     model = build_model(tree)
     build = time.perf_counter() - t0
-    for name in ("implicit", "symplectic-euler"):
+    for name, sampling in (("implicit", "step"), ("symplectic-euler", "frame")):
         t0 = time.perf_counter()
         motion = simulate(model, WindTurbulent(rng=1, mean_speed=6.0, mode_count=64), integrator=name,
-                          duration=duration, frame_rate=24.0)
+                          duration=duration, frame_rate=24.0, wind_sampling=sampling)
         wall = time.perf_counter() - t0
         print(f"bake {duration:g} s at 24 fps, {origin}, gravity on, turbulent wind, {name}: {wall:.2f} s "
               f"(build_model {build:.2f} s; dt {motion.settings['dt']:.3g} s, {motion.settings['substeps_per_frame']} "
-              f"substeps/frame; status {motion.status.value}; max stretch {motion.max_stretch:.2e})")
+              f"substeps/frame; wind sampled per {sampling}; status {motion.status.value}; "
+              f"max stretch {motion.max_stretch:.2e})")
 
-    # rest drift, 10^5 steps each (no wind, no gravity)
+
+def drift(args) -> None:
+    """Rest drift over 10^5 steps per integrator (no wind, no gravity)."""
     steps = 10_000 if args.quick else 100_000
     from growth.nodes import cantilever
 
@@ -184,9 +236,8 @@ def main(argv=None) -> int:
         for _ in range(steps):
             integ.step(a, b, WindCalm(), dt)
             a, b = b, a
-        drift = np.abs(a.position - model.rest_position).max()
-        print(f"rest drift, {cls.name}, {steps} steps of {dt:.3g} s: {drift:.2e} m ({time.perf_counter() - t0:.1f} s)")
-    return 0
+        err = np.abs(a.position - model.rest_position).max()
+        print(f"rest drift, {cls.name}, {steps} steps of {dt:.3g} s: {err:.2e} m ({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":
