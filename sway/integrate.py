@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from enum import Enum
 import time as _time
 from typing import Any, Callable
 
@@ -266,13 +267,12 @@ class IntegratorVerlet(Integrator):
         self._cache = (t1, x1, wind, f_int1, w1)
 
 
-class ImplicitMethod:
-    """Names of the implicit schemes offered by :class:`IntegratorImplicit`."""
+class ImplicitMethod(str, Enum):
+    """The implicit schemes offered by :class:`IntegratorImplicit`."""
 
     BACKWARD_EULER = "backward-euler"
     TRAPEZOID = "trapezoid"
     BDF2 = "bdf2"
-    ALL = (BACKWARD_EULER, TRAPEZOID, BDF2)
 
 
 class IntegratorImplicit(Integrator):
@@ -325,7 +325,7 @@ class IntegratorImplicit(Integrator):
     name = "implicit"
     explicit = False
 
-    def __init__(self, model: Any, *, method: str = ImplicitMethod.BDF2, newton_iterations: int = 1,
+    def __init__(self, model: Any, *, method: str | ImplicitMethod = ImplicitMethod.BDF2, newton_iterations: int = 1,
                  newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
                  safety: float = 0.8) -> None:
         super().__init__(model, safety=safety)
@@ -333,8 +333,11 @@ class IntegratorImplicit(Integrator):
                 steps_per_period > 0 and math.isfinite(steps_per_period)):
             raise ValueError(f"IntegratorImplicit steps_per_period must be a finite number > 0, got {steps_per_period!r}")
         self.steps_per_period = float(steps_per_period)
-        if method not in ImplicitMethod.ALL:
-            raise ValueError(f"IntegratorImplicit method must be one of {', '.join(ImplicitMethod.ALL)}, got {method!r}")
+        try:
+            method = ImplicitMethod(method)
+        except ValueError:
+            valid = ", ".join(m.value for m in ImplicitMethod)
+            raise ValueError(f"IntegratorImplicit method must be one of {valid}, got {method!r}") from None
         for label, value in (("newton_iterations", newton_iterations), ("jacobian_update", jacobian_update)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"IntegratorImplicit {label} must be an integer >= 1, got {value!r}")
@@ -374,7 +377,7 @@ class IntegratorImplicit(Integrator):
         self._steps_since_update = 0
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "method": self.method, "newton_iterations": self.newton_iterations,
+        return {"name": self.name, "method": self.method.value, "newton_iterations": self.newton_iterations,
                 "newton_tolerance": self.newton_tolerance, "jacobian_update": self.jacobian_update,
                 "steps_per_period": self.steps_per_period}
 
@@ -451,9 +454,6 @@ class IntegratorImplicit(Integrator):
         out[self._dof_order] = lu.solve(b)
         return out.reshape(-1, 3)
 
-    def _C_apply(self, u: np.ndarray) -> np.ndarray:
-        return np.einsum("nij,nj->ni", self._C_blocks, u)
-
     # -- the step --------------------------------------------------------------------------------
 
     def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
@@ -463,10 +463,10 @@ class IntegratorImplicit(Integrator):
         v0 = np.array(state_in.velocity, dtype=np.float64) * self._free
         method = self.method
         hist = self._history
-        use_bdf2 = (method == ImplicitMethod.BDF2 and hist is not None and abs(hist[0] - t0) <= 1e-9 * (1.0 + abs(t0))
+        use_bdf2 = (method is ImplicitMethod.BDF2 and hist is not None and abs(hist[0] - t0) <= 1e-9 * (1.0 + abs(t0))
                     and abs(hist[1] - h) <= 1e-12 * h and np.array_equal(hist[4], x0))
         w = None
-        if method == ImplicitMethod.TRAPEZOID:
+        if method is ImplicitMethod.TRAPEZOID:
             a = 0.5 * h
             X = x0 + a * v0
             V = v0
@@ -517,7 +517,7 @@ class IntegratorImplicit(Integrator):
             self.unconverged_steps += 1
         x1 = X + a * v1
         self._steps_since_update += 1
-        if method == ImplicitMethod.BDF2:
+        if method is ImplicitMethod.BDF2:
             self._history = (t0 + h, h, x0, v0, x1.copy())
         state_out.position[...] = x1
         state_out.velocity[...] = v1
