@@ -195,7 +195,8 @@ def _add_export(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("output")
     g.add_argument("--output", "-o", default=_S, metavar="USD",
                    help="USD file to write: .usda, .usdc or .usdz (default tree.usda)")
-    g.add_argument("--preview", default=_S, metavar="PNG", help="preview picture to write (default tree.png)")
+    g.add_argument("--preview", default=_S, metavar="PNG",
+                   help="preview picture to write (default: the output's name with .png, e.g. tree.png)")
     g.add_argument("--no-preview", dest="preview", action="store_const", const=False, default=_S,
                    help="write no preview picture")
     g.add_argument("--gif", default=_S, metavar="GIF", help="also write an animated GIF of the sway")

@@ -115,7 +115,7 @@ class BakeSettings:
         up_axis: ``"Z"`` or ``"Y"``.
         reduce_tolerance: time-sample reduction tolerance [m] or None.
         output: USD path.
-        preview: PNG path or None.
+        preview: PNG path or None (by default the output's name with ``.png``).
         gif: GIF path or None.
     """
 
@@ -370,7 +370,15 @@ def settings_from_mapping(
             if not Path(value).is_absolute():
                 value = str(candidate)
         changes[_snake(key)] = value
+    # The preview sits beside the USD file unless it was named: `-o poplar.usdc` gives poplar.png.
+    if "output" in changes and "preview" not in changes and base.preview == _beside(base.output):
+        changes["preview"] = _beside(changes["output"])
     return dataclasses.replace(base, **changes)
+
+
+def _beside(output: str) -> str:
+    """The default preview of a USD path: the same name with ``.png``."""
+    return str(Path(output).with_suffix(".png"))
 
 
 def _looks_like_path(text: str) -> bool:

@@ -431,7 +431,7 @@ def bake(
     source: str | os.PathLike = DEFAULT_PRESET,
     output: str | os.PathLike = "tree.usda",
     *,
-    preview: str | os.PathLike | None = "tree.png",
+    preview: str | os.PathLike | bool | None = True,
     gif: str | os.PathLike | None = None,
     progress: Callable | None = None,
     **options: Any,
@@ -441,7 +441,7 @@ def bake(
     Args:
         source: preset name or ``.rules`` path (default: the built-in default tree).
         output: USD file (``.usda``, ``.usdc``, ``.usdz``).
-        preview: preview PNG, or None.
+        preview: preview PNG; True (default) = beside ``output`` with ``.png``; None or False = none.
         gif: animated GIF, or None.
         progress: called as ``progress(frames_done, frame_count)`` while simulating.
         **options: any other :class:`treesway.config.BakeSettings` field (``duration``,
@@ -455,10 +455,12 @@ def bake(
     bad = sorted(set(options) - valid)
     if bad:
         raise TypeError(f"bake() got unknown option {bad[0]!r}; valid: {', '.join(sorted(valid - {'tree', 'output', 'preview', 'gif'}))}")
+    if preview is True:
+        preview = Path(output).with_suffix(".png")
     settings = BakeSettings(
         tree=str(source),
         output=str(output),
-        preview=None if preview is None else str(preview),
+        preview=None if preview in (None, False) else str(preview),
         gif=None if gif is None else str(gif),
         **options,
     )

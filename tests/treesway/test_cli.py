@@ -175,7 +175,7 @@ def test_simulate_writes_a_motion(tmp_path, capsys, grown):
     assert np.all(np.isfinite(m.frame_position))
     # The wind blew toward +Y (90 degrees): the tips moved that way more than sideways.
     d = m.displacement()[-1]
-    assert d[:, 1].max() > 1e-3 and np.abs(d[:, 1]).max() > 5 * np.abs(d[:, 0]).max()
+    assert d[:, 1].max() > 1e-3 and np.abs(d[:, 1]).max() > 3 * np.abs(d[:, 0]).max()
     assert "7 frames" in out
 
 

@@ -223,3 +223,12 @@ def test_integrator_options_from_config_and_flags(tmp_path, capsys):
     assert code == EXIT_USAGE and "mode-cnt" in err and "mode-count" in err
     code = main(["simulate", str(tree), "--integrator-option", "oops", "-o", str(out)])
     assert code == EXIT_USAGE and "KEY=VALUE" in capsys.readouterr().err
+
+
+def test_preview_sits_beside_the_output_unless_named():
+    assert settings_from_mapping({"output": "p/poplar.usdc"}).preview == "p/poplar.png"
+    assert settings_from_mapping({"output": "a.usda", "preview": "b.png"}).preview == "b.png"
+    assert settings_from_mapping({"output": "a.usda", "preview": False}).preview is None
+    base = settings_from_mapping({"preview": "keep.png"})
+    assert settings_from_mapping({"output": "x.usda"}, base=base).preview == "keep.png"
+    assert BakeSettings().preview == "tree.png"
