@@ -334,11 +334,10 @@ class _Printer:
             print(text, flush=True)
 
 
-def _progress(quiet: bool, frame_count: int):
+def _progress(quiet: bool, frame_count: int, *, label: str = "simulating", unit: str = "frames"):
     from treesway.progress import ProgressBar
 
-    return ProgressBar(max(1, frame_count), label="simulating", unit="frames",
-                       enabled=None if not quiet else False)
+    return ProgressBar(max(1, frame_count), label=label, unit=unit, enabled=None if not quiet else False)
 
 
 def _frame_count(settings: BakeSettings) -> int:
@@ -417,8 +416,14 @@ def _cmd_bake(ns, say) -> int:
     from treesway.pipeline import bake_settings
 
     s = _settings(ns, _BAKE_KEYS)
-    with _progress(ns.quiet, _frame_count(s)) as bar:
-        result = bake_settings(s, progress=bar)
+    with _progress(ns.quiet, _frame_count(s)) as bar, \
+            _progress(ns.quiet, _frame_count(s), label="writing USD", unit="samples") as export_bar:
+        def simulated(done: int, total: int) -> None:
+            bar(done, total)
+            if done >= total:
+                bar.close()  # end the line before the export bar starts
+
+        result = bake_settings(s, progress=simulated, export_progress=export_bar)
     say(_grow_line(result.grow))
     if not result.ok:
         raise _RunFailed(f"the simulation diverged: {result.message}; nothing was written")

@@ -369,10 +369,17 @@ def _check_output_folders(settings: BakeSettings) -> None:
         raise ValueError(f"unknown animation suffix of {settings.gif!r}: give a .gif")
 
 
-def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -> BakeResult:
+def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
+                  export_progress: Callable | None = None) -> BakeResult:
     """Run the whole pipeline for one :class:`BakeSettings`: grow, simulate, write USD and pictures.
 
     Nothing is written when the motion diverged: the result says ``ok=False`` with the message.
+
+    Args:
+        settings: what to bake.
+        progress: called as ``progress(frames_done, frame_count)`` while simulating.
+        export_progress: called as ``export_progress(samples_done, sample_count)`` while the USD
+            time samples are written.
     """
     from export.usd import UpAxis, write_usd
 
@@ -408,7 +415,7 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None) -
     metadata = usd_metadata(settings, grow, motion)
     t0 = time.perf_counter()
     report = write_usd(settings.output, motion, up_axis=up_axis, reduce_tolerance=settings.reduce_tolerance,
-                       metadata=metadata)
+                       metadata=metadata, progress=export_progress)
     # The preview's title names the tree.
     motion = dataclasses.replace(motion, settings={**motion.settings, "tree": grow.name})
     seconds["export"] = time.perf_counter() - t0
@@ -434,6 +441,7 @@ def bake(
     preview: str | os.PathLike | bool | None = True,
     gif: str | os.PathLike | None = None,
     progress: Callable | None = None,
+    export_progress: Callable | None = None,
     **options: Any,
 ) -> BakeResult:
     """Grow, simulate and bake a tree to USD (and a preview picture) in one call.
@@ -444,6 +452,7 @@ def bake(
         preview: preview PNG; True (default) = beside ``output`` with ``.png``; None or False = none.
         gif: animated GIF, or None.
         progress: called as ``progress(frames_done, frame_count)`` while simulating.
+        export_progress: called as ``export_progress(samples_done, sample_count)`` while writing USD.
         **options: any other :class:`treesway.config.BakeSettings` field (``duration``,
             ``frame_rate``, ``wind``, ``wind_options``, ``material``, ``placement``, ``seed``, ...).
 
@@ -464,4 +473,4 @@ def bake(
         gif=None if gif is None else str(gif),
         **options,
     )
-    return bake_settings(settings, progress=progress)
+    return bake_settings(settings, progress=progress, export_progress=export_progress)

@@ -352,3 +352,37 @@ def test_bench_wiring_passes_flags_and_prints_the_table(tmp_path, capsys, monkey
     assert "measuring something" in err
     code, out, err = run(capsys, "bench", "-o", str(tmp_path / "c"), "--quiet")
     assert code == EXIT_OK and seen["quick"] is False and err == "" and out == ""
+
+
+def test_bake_progress_bars_on_a_terminal(tmp_path, capsys, monkeypatch):
+    # On a terminal, bake draws a bar while it simulates and one while it writes USD; piped, none.
+    import io
+    import sys as _sys
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term = Terminal()
+    monkeypatch.setattr(_sys, "stderr", term)
+    code = main(["bake", *SMALL, *SHORT, "-o", str(tmp_path / "t.usda"), "--no-preview"])
+    assert code == EXIT_OK
+    text = term.getvalue()
+    assert "simulating [" in text and "7/7 frames" in text
+    assert "writing USD [" in text and "samples" in text
+    monkeypatch.undo()
+    code, out, err = run(capsys, "bake", *SMALL, *SHORT, "-o", str(tmp_path / "u.usda"), "--no-preview")
+    assert code == EXIT_OK and "[" not in err
+
+
+def test_preview_of_a_baked_usd_file(tmp_path, capsys):
+    import export.usd
+
+    usd = tmp_path / "t.usda"
+    assert run(capsys, "bake", *SMALL, *SHORT, "-o", str(usd), "--no-preview")[0] == EXIT_OK
+    code, out, err = run(capsys, "preview", str(usd), "-o", str(tmp_path / "p.png"))
+    if hasattr(export.usd, "read_motion"):
+        assert code == EXIT_OK and (tmp_path / "p.png").is_file()
+    else:  # export has no USD reader yet: a clear one-line failure that says what to do instead
+        assert code == EXIT_FAILED
+        assert "motion.npz" in one_line_error(err, command="preview")
