@@ -490,7 +490,7 @@ def render_gif(
     h_m = height + 2 * pad
     dpi = 100
     fig_h = height_pixels / dpi
-    fig_w = max(fig_h * w_m / h_m, 1.5)
+    fig_w = max(fig_h * w_m / h_m, 0.6 * fig_h)  # a slender tree still gets room to sway
     fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_axes([0, 0, 1, 1])
