@@ -365,6 +365,7 @@ class IntegratorModal:
         self._step_cache: dict[float, tuple] = {}
         self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the drag at both ends
         self._ff = np.empty((2, 3 * n))
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # last output and its (q, q')
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
@@ -407,12 +408,15 @@ class IntegratorModal:
         return {"name": self.name, "dt": self.dt, **self.selection}
 
     def reset(self, state: Any = None) -> None:
-        """Forget the cached wind sample (call when a new run starts)."""
+        """Forget the cached wind sample and last state (``simulate`` calls it before a run)."""
         self._wind_cache = None
+        self._last = None
 
     def _wind_at_rest(self, wind: Any, time: float) -> np.ndarray:
         hit = self._wind_cache
-        if hit is not None and hit[0] is wind and hit[1] == time:
+        # simulate snaps the state's time to the exact frame time, which may differ from our
+        # t0 + dt in the last bits: compare with a tolerance far below any step.
+        if hit is not None and hit[0] is wind and abs(hit[1] - time) <= 1e-9 * max(1.0, abs(time)):
             return hit[2]
         w = np.asarray(wind.velocity(time, self._rest), dtype=float)
         self._wind_cache = (wind, time, w)
@@ -456,10 +460,14 @@ class IntegratorModal:
         x = state_in.position
         v = state_in.velocity
         n = self._rest.shape[0]
-        uv = self._uv
-        np.subtract(x, self._rest, out=uv[0].reshape(n, 3))
-        uv[1] = v.reshape(-1)
-        qq = self._phi_m @ uv.T  # (k, 2): projections of u and v
+        last = self._last
+        if last is not None and np.array_equal(x, last[0]) and np.array_equal(v, last[1]):
+            qq = last[2]  # the state is our own last output: its modal coordinates are known
+        else:
+            uv = self._uv
+            np.subtract(x, self._rest, out=uv[0].reshape(n, 3))
+            uv[1] = v.reshape(-1)
+            qq = self._phi_m @ uv.T  # (k, 2): projections of u and v
         w0 = self._wind_at_rest(wind, t0)
         w1 = self._wind_at_rest(wind, t1)
         ff = self._ff
@@ -477,6 +485,12 @@ class IntegratorModal:
         np.add(self._rest, out[0].reshape(n, 3), out=state_out.position)
         state_out.velocity[...] = out[1].reshape(n, 3)
         state_out.time = t1
+        if last is None:
+            last = self._last = (np.empty((n, 3)), np.empty((n, 3)), np.empty((q.size, 2)))
+        np.copyto(last[0], state_out.position)
+        np.copyto(last[1], state_out.velocity)
+        last[2][:, 0] = q
+        last[2][:, 1] = qd
 
 
 register_integrator("modal", IntegratorModal)
