@@ -204,6 +204,14 @@ def _add_export(p: argparse.ArgumentParser) -> None:
                    help="up axis of the USD stage: Z (default) or Y (the data is converted)")
     g.add_argument("--reduce-tolerance", type=_number("m", positive=True), default=_S, metavar="M",
                    help="drop USD time samples that interpolation reproduces within this distance [m]")
+    d = p.add_argument_group("level of detail (model no more than the scene needs)")
+    d.add_argument("--lod-tolerance", type=_number("m", positive=True), default=_S, metavar="M",
+                   help="choose the cheapest node placement and method (modal or implicit) whose trial motion "
+                        "stays within this distance of a fine reference [m]; prints what it chose and why")
+    d.add_argument("--lod-camera-distance", type=_number("m", positive=True), default=_S, metavar="M",
+                   help="the tolerance from a camera at this distance [m] (with --lod-pixels)")
+    d.add_argument("--lod-pixels", type=_number("px", positive=True), default=_S, metavar="PX",
+                   help="tolerated error in pixels of a 1080-pixel, 40-degree view (with --lod-camera-distance)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -373,7 +381,8 @@ def _motion_line(motion, seconds: float, settings: BakeSettings) -> str:
 
 _GROW_KEYS = {"steps", "seed"}
 _SIM_KEYS = {"steps", "seed", "reading", "integrator", "duration", "frame_rate", "dt", "gravity"}
-_BAKE_KEYS = _SIM_KEYS | {"output", "preview", "gif", "up_axis", "reduce_tolerance"}
+_BAKE_KEYS = _SIM_KEYS | {"output", "preview", "gif", "up_axis", "reduce_tolerance", "lod_tolerance",
+                          "lod_camera_distance", "lod_pixels"}
 
 
 def _cmd_grow(ns, say) -> int:
@@ -423,9 +432,14 @@ def _cmd_bake(ns, say) -> int:
             if done >= total:
                 bar.close()  # end the line before the export bar starts
 
-        result = bake_settings(s, progress=simulated, export_progress=export_bar)
+        result = bake_settings(s, progress=simulated, export_progress=export_bar,
+                               lod_progress=None if ns.quiet else (lambda line: print(line, file=sys.stderr)))
     say(_grow_line(result.grow))
+    if result.lod is not None:
+        say(result.lod.describe())
     if not result.ok:
+        if result.motion is None:
+            raise _RunFailed(f"{result.message}; nothing was written")
         raise _RunFailed(f"the simulation diverged: {result.message}; nothing was written")
     say(_motion_line(result.motion, result.seconds.get("simulate", 0.0), s))
     written = [f"{p} ({_size(p)})" for p in (result.output, result.preview, result.gif) if p is not None]

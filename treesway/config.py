@@ -83,6 +83,13 @@ TOP_LEVEL_OPTIONS: dict[str, _Option] = {
     "up-axis": _Option(str, "up axis of the written USD stage: Z (default) or Y"),
     "reduce-tolerance": _Option((int, float), "drop USD time samples that linear interpolation "
                                               "reproduces within this distance [m]", _positive, True),
+    "lod-tolerance": _Option((int, float), "level of detail: choose the cheapest node placement and method whose "
+                                           "trial motion stays within this distance of a fine reference [m]",
+                             _positive, True),
+    "lod-camera-distance": _Option((int, float), "level of detail from the camera: its distance [m] "
+                                                 "(with lod-pixels)", _positive, True),
+    "lod-pixels": _Option((int, float), "level of detail from the camera: tolerated error in pixels of a "
+                                        "1080-pixel, 40-degree view (with lod-camera-distance)", _positive, True),
     "output": _Option(str, "USD file to write (.usda, .usdc or .usdz)"),
     "preview": _Option((str, bool), "preview picture to write (.png), or false for none"),
     "gif": _Option((str, bool), "animated GIF of the sway to write, or false for none"),
@@ -114,6 +121,8 @@ class BakeSettings:
         gravity: gravity on or off.
         up_axis: ``"Z"`` or ``"Y"``.
         reduce_tolerance: time-sample reduction tolerance [m] or None.
+        lod_tolerance: [m] or None; choose the level of detail (placement and method) by trials.
+        lod_camera_distance: [m] or None; lod_pixels: [px] or None: the tolerance from a camera.
         output: USD path.
         preview: PNG path or None (by default the output's name with ``.png``).
         gif: GIF path or None.
@@ -135,6 +144,9 @@ class BakeSettings:
     gravity: bool = True
     up_axis: str = "Z"
     reduce_tolerance: float | None = None
+    lod_tolerance: float | None = None
+    lod_camera_distance: float | None = None
+    lod_pixels: float | None = None
     output: str = "tree.usda"
     preview: str | None = "tree.png"
     gif: str | None = None

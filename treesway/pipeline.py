@@ -29,6 +29,7 @@ __all__ = [
     "simulate_tree",
     "bake",
     "bake_settings",
+    "choose_level_of_detail",
     "usd_metadata",
 ]
 
@@ -73,12 +74,15 @@ class BakeResult:
         message: why not, when ``ok`` is False (the motion's message).
         settings: the settings it ran with.
         grow: the growth report (tree and counts).
-        motion: the simulated Motion (DIVERGED when ``ok`` is False).
+        motion: the simulated Motion (DIVERGED when ``ok`` is False; None when no level of detail met
+            the tolerance).
         output: path of the USD file written (None when not ok).
         preview: path of the preview PNG written (None when not asked or not ok).
         gif: path of the GIF written (None when not asked or not ok).
         usd_report: what ``export.usd.write_usd`` reported.
-        seconds: wall time of each stage [s]: ``grow``, ``simulate``, ``export``, ``preview``.
+        seconds: wall time of each stage [s]: ``grow``, ``simulate``, ``export``, ``preview`` (and
+            ``lod`` when a level of detail was chosen).
+        lod: the ``treesway.lod.LodChoice`` when the settings asked for one, else None.
     """
 
     ok: bool
@@ -91,6 +95,7 @@ class BakeResult:
     gif: Path | None = None
     usd_report: Any = None
     seconds: dict = field(default_factory=dict)
+    lod: Any = None
 
 
 def load_lsystem(source: str | os.PathLike):
@@ -369,8 +374,27 @@ def _check_output_folders(settings: BakeSettings) -> None:
         raise ValueError(f"unknown animation suffix of {settings.gif!r}: give a .gif")
 
 
+def _wants_lod(settings: BakeSettings) -> bool:
+    camera = (settings.lod_camera_distance, settings.lod_pixels)
+    if (camera[0] is None) != (camera[1] is None):
+        raise ConfigError("give both lod-camera-distance [m] and lod-pixels [px], or neither", source="settings")
+    if settings.lod_tolerance is not None and camera[0] is not None:
+        raise ConfigError("give lod-tolerance [m] or lod-camera-distance + lod-pixels, not both", source="settings")
+    return settings.lod_tolerance is not None or camera[0] is not None
+
+
+def choose_level_of_detail(settings: BakeSettings, grow: GrowReport, *, progress: Callable | None = None):
+    """Choose node placement and method for the bake's frame rate, wind and tolerance (``treesway.lod``)."""
+    from treesway.lod import choose_lod
+
+    wind = make_wind(settings.wind, settings.wind_options, seed=settings.seed)
+    return choose_lod(grow.tree.skeleton, make_material(settings.material or None), frame_rate=settings.frame_rate,
+                      tolerance=settings.lod_tolerance, camera_distance=settings.lod_camera_distance,
+                      pixel_tolerance=settings.lod_pixels, wind=wind, gravity=settings.gravity, progress=progress)
+
+
 def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
-                  export_progress: Callable | None = None) -> BakeResult:
+                  export_progress: Callable | None = None, lod_progress: Callable | None = None) -> BakeResult:
     """Run the whole pipeline for one :class:`BakeSettings`: grow, simulate, write USD and pictures.
 
     Nothing is written when the motion diverged: the result says ``ok=False`` with the message.
@@ -380,26 +404,40 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
         progress: called as ``progress(frames_done, frame_count)`` while simulating.
         export_progress: called as ``export_progress(samples_done, sample_count)`` while the USD
             time samples are written.
+        lod_progress: called with one line of text per level-of-detail trial.
     """
     from export.usd import UpAxis, write_usd
 
     _check_output_folders(settings)
+    lod_wanted = _wants_lod(settings)
     seconds: dict = {}
     grow = grow_tree_report(settings.tree, placement=settings.placement or None, steps=settings.steps,
                             seed=settings.seed)
     seconds["grow"] = grow.seconds
+    lod = None
+    tree, integrator, integrator_options = grow.tree, settings.integrator, settings.integrator_options
+    if lod_wanted:
+        t0 = time.perf_counter()
+        lod = choose_level_of_detail(settings, grow, progress=lod_progress)
+        seconds["lod"] = time.perf_counter() - t0
+        if not lod.ok:
+            why = "; ".join(lod.reasons) or "no candidate met the tolerance"
+            return BakeResult(ok=False, message=f"no level of detail meets the tolerance: {why}", settings=settings,
+                              grow=grow, motion=None, seconds=seconds, lod=lod)
+        tree, integrator, integrator_options = lod.node_tree, lod.integrator, dict(lod.integrator_options)
+        grow = dataclasses.replace(grow, tree=tree, node_count=tree.node_count)
     try:
         up_axis = UpAxis(settings.up_axis.upper()) if isinstance(settings.up_axis, str) else UpAxis(settings.up_axis)
     except ValueError:
         raise ValueError(f"unknown up axis {settings.up_axis!r}; valid: {', '.join(a.value for a in UpAxis)}") from None
     t0 = time.perf_counter()
     motion = simulate_tree(
-        grow.tree,
+        tree,
         wind=settings.wind,
         wind_options=settings.wind_options,
         reading=settings.reading,
-        integrator=settings.integrator,
-        integrator_options=settings.integrator_options,
+        integrator=integrator,
+        integrator_options=integrator_options,
         duration=settings.duration,
         frame_rate=settings.frame_rate,
         dt=settings.dt,
@@ -411,8 +449,11 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
     seconds["simulate"] = time.perf_counter() - t0
     if not motion.ok:
         return BakeResult(ok=False, message=motion.message or "the simulation diverged", settings=settings,
-                          grow=grow, motion=motion, seconds=seconds)
+                          grow=grow, motion=motion, seconds=seconds, lod=lod)
     metadata = usd_metadata(settings, grow, motion)
+    if lod is not None:
+        metadata["treeswayLod"] = {"nodeCount": tree.node_count, "integrator": integrator,
+                                   "tolerance": float(lod.tolerance), "reasons": list(lod.reasons)}
     t0 = time.perf_counter()
     report = write_usd(settings.output, motion, up_axis=up_axis, reduce_tolerance=settings.reduce_tolerance,
                        metadata=metadata, progress=export_progress)
@@ -431,7 +472,8 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
         gif = render_gif(motion, settings.gif).path
     seconds["preview"] = time.perf_counter() - t0
     return BakeResult(ok=True, message="", settings=settings, grow=grow, motion=motion,
-                      output=Path(settings.output), preview=preview, gif=gif, usd_report=report, seconds=seconds)
+                      output=Path(settings.output), preview=preview, gif=gif, usd_report=report, seconds=seconds,
+                      lod=lod)
 
 
 def bake(

@@ -386,3 +386,31 @@ def test_preview_of_a_baked_usd_file(tmp_path, capsys):
     else:  # export has no USD reader yet: a clear one-line failure that says what to do instead
         assert code == EXIT_FAILED
         assert "motion.npz" in one_line_error(err, command="preview")
+
+
+def test_bake_level_of_detail_chooses_and_says_why(tmp_path, capsys):
+    from pxr import Usd
+
+    usd = tmp_path / "lod.usda"
+    code, out, err = run(capsys, "bake", str(SAPLING), "--lod-tolerance", "0.02", "--duration", "0.25",
+                         "-o", str(usd), "--no-preview")
+    assert code == EXIT_OK, err
+    assert "chosen:" in out and "<= 0.02 m" in out
+    stage = Usd.Stage.Open(str(usd))
+    data = stage.GetRootLayer().customLayerData
+    lod = data["treeswayLod"]
+    assert lod["integrator"] in ("modal", "implicit") and lod["tolerance"] == 0.02
+    assert 2 <= lod["nodeCount"] <= data["treeswayTree"]["pointCount"]
+    assert data["treeswayTree"]["nodeCount"] == lod["nodeCount"]
+
+
+def test_bake_level_of_detail_bad_input(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(capsys, "bake", str(SAPLING), "--lod-pixels", "2")
+    assert code == EXIT_USAGE and "lod-camera-distance" in one_line_error(err, command="bake")
+    code, _, err = run(capsys, "bake", str(SAPLING), "--lod-tolerance", "-1")
+    assert code == EXIT_USAGE and "--lod-tolerance" in one_line_error(err, command="bake")
+    # A tolerance no candidate can meet: the run fails with the reason, and writes nothing.
+    code, _, err = run(capsys, "bake", str(SAPLING), "--lod-tolerance", "1e-9", "--duration", "0.25", "-q")
+    assert code == EXIT_FAILED and "no level of detail meets the tolerance" in one_line_error(err, command="bake")
+    assert list(tmp_path.iterdir()) == []
