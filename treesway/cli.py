@@ -200,6 +200,8 @@ def _add_export(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-preview", dest="preview", action="store_const", const=False, default=_S,
                    help="write no preview picture")
     g.add_argument("--gif", default=_S, metavar="GIF", help="also write an animated GIF of the sway")
+    g.add_argument("--save-config", dest="save_config", default=None, metavar="TOML",
+                   help="also write every setting of this bake to a TOML file that --config reads back")
     g.add_argument("--up-axis", default=_S, choices=["Z", "Y", "z", "y"], metavar="AXIS",
                    help="up axis of the USD stage: Z (default) or Y (the data is converted)")
     g.add_argument("--reduce-tolerance", type=_number("m", positive=True), default=_S, metavar="M",
@@ -425,6 +427,18 @@ def _cmd_bake(ns, say) -> int:
     from treesway.pipeline import bake_settings
 
     s = _settings(ns, _BAKE_KEYS)
+    if ns.save_config:
+        from growth.atomic import write_text_atomic
+        from treesway.config import settings_to_toml
+
+        saved = s
+        if s.tree.endswith(".rules") or "/" in s.tree:  # config paths are relative to the config file
+            import os
+
+            saved = s.replace(tree=os.path.relpath(Path(s.tree).resolve(), Path(ns.save_config).resolve().parent))
+        write_text_atomic(ns.save_config, settings_to_toml(
+            saved, header=f"treesway {__version__} bake settings: treesway bake --config {Path(ns.save_config).name}"))
+        say(f"wrote {ns.save_config}")
     with _progress(ns.quiet, _frame_count(s)) as bar, \
             _progress(ns.quiet, _frame_count(s), label="writing USD", unit="samples") as export_bar:
         def simulated(done: int, total: int) -> None:

@@ -20,6 +20,7 @@ __all__ = [
     "TOP_LEVEL_OPTIONS",
     "SECTIONS",
     "load_config",
+    "settings_to_toml",
     "settings_from_mapping",
     "docstring_attributes",
     "section_fields",
@@ -173,6 +174,42 @@ class BakeSettings:
 
     def replace(self, **changes) -> "BakeSettings":
         return dataclasses.replace(self, **changes)
+
+
+def _toml_value(value, *, where: str) -> str:
+    import json
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"{where}: {value!r} cannot be written to TOML")
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # a TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v, where=where) for v in value) + "]"
+    raise TypeError(f"{where}: cannot write {type(value).__name__} {value!r} to TOML")
+
+
+def settings_to_toml(settings: "BakeSettings", *, header: str = "") -> str:
+    """The settings as a TOML config file that ``--config`` reads back to the same settings."""
+    data = settings.to_dict()
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    for key, value in data.items():
+        if key not in tables:
+            lines.append(f"{key} = {_toml_value(value, where=key)}")
+    for key, table in tables.items():
+        if not table:
+            continue
+        lines.append("")
+        lines.append(f"[{key}]")
+        for k, v in table.items():
+            lines.append(f"{k} = {_toml_value(v, where=f'{key}.{k}')}")
+    return "\n".join(lines) + "\n"
 
 
 def docstring_attributes(obj) -> dict[str, str]:

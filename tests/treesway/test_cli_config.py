@@ -232,3 +232,50 @@ def test_preview_sits_beside_the_output_unless_named():
     base = settings_from_mapping({"preview": "keep.png"})
     assert settings_from_mapping({"output": "x.usda"}, base=base).preview == "keep.png"
     assert BakeSettings().preview == "tree.png"
+
+
+def test_settings_to_toml_reads_back_to_the_same_settings():
+    import tomllib
+
+    from treesway.config import settings_to_toml
+
+    s = BakeSettings(tree="a \"quoted\" name.rules", seed=4, wind="sine", wind_options={"amplitude": 2.0,
+                     "direction": [0.0, 1.0, 0.0]}, material={"youngs_modulus": 1.25e10}, dt=1e-05,
+                     integrator_options={"mode_count": 5}, gravity=False, preview=None, gif="g.gif", lod_tolerance=0.01)
+    text = settings_to_toml(s, header="made by a test")
+    assert text.startswith("# made by a test\n")
+    again = settings_from_mapping(tomllib.loads(text))
+    assert again == dataclasses_replace(s, wind_options={"amplitude": 2.0, "direction": [0.0, 1.0, 0.0]})
+
+
+def dataclasses_replace(s, **kw):
+    import dataclasses
+
+    return dataclasses.replace(s, **kw)
+
+
+def test_save_config_then_bake_from_it_gives_the_same_file(tmp_path, capsys, monkeypatch):
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir()
+    two.mkdir()
+    sapling = str(__import__("pathlib").Path(__file__).resolve().parents[2] / "samples" / "sapling.rules")
+    monkeypatch.chdir(one)
+    assert main(["bake", sapling, "--steps", "5", "--seed", "8", "--duration", "0.25", "--dt", "0.02",
+                 "--wind", "gust", "--wind-speed", "6", "--save-config", "saved.toml", "-o", "s.usda", "-q"]) == EXIT_OK
+    monkeypatch.chdir(two)
+    assert main(["bake", "--config", str(one / "saved.toml"), "-q"]) == EXIT_OK, capsys.readouterr().err
+    assert (two / "s.usda").read_bytes() == (one / "s.usda").read_bytes()
+    assert (two / "s.png").is_file()
+
+
+def test_saved_config_keeps_a_rules_path_relative_to_itself(tmp_path, capsys, monkeypatch):
+    import shutil
+    import tomllib
+
+    shutil.copy(__import__("pathlib").Path(__file__).resolve().parents[2] / "samples" / "sapling.rules", tmp_path)
+    (tmp_path / "configs").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert main(["bake", "sapling.rules", "--steps", "5", "--duration", "0.25", "--dt", "0.02", "--no-preview",
+                 "--save-config", "configs/s.toml", "-o", "s.usda", "-q"]) == EXIT_OK
+    assert tomllib.loads((tmp_path / "configs" / "s.toml").read_text())["tree"] == "../sapling.rules"
+    assert main(["bake", "-c", "configs/s.toml", "-o", "t.usda", "-q"]) == EXIT_OK, capsys.readouterr().err
