@@ -415,9 +415,8 @@ def settings_from_mapping(
                                   source=source, line=place[0], column=place[1])
             value = value or None
         if key == "tree" and folder is not None and _looks_like_path(value):
-            candidate = Path(folder) / value
             if not Path(value).is_absolute():
-                value = str(candidate)
+                value = os.path.normpath(Path(folder) / value)
         changes[_snake(key)] = value
     # The preview sits beside the USD file unless it was named: `-o poplar.usdc` gives poplar.png.
     if "output" in changes and "preview" not in changes and base.preview == _beside(base.output):
