@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import math
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Sequence
@@ -381,10 +382,11 @@ def _motion_line(motion, seconds: float, settings: BakeSettings) -> str:
 # Subcommands
 
 
+# Top-level settings each subcommand takes from its flags (tables come through "table.key" dests).
 _GROW_KEYS = {"steps", "seed"}
-_SIM_KEYS = {"steps", "seed", "reading", "integrator", "duration", "frame_rate", "dt", "gravity"}
-_BAKE_KEYS = _SIM_KEYS | {"output", "preview", "gif", "up_axis", "reduce_tolerance", "lod_tolerance",
-                          "lod_camera_distance", "lod_pixels"}
+_SIM_KEYS = {"seed", "reading", "integrator", "duration", "frame_rate", "dt", "gravity"}
+_BAKE_KEYS = _GROW_KEYS | _SIM_KEYS | {"output", "preview", "gif", "up_axis", "reduce_tolerance", "lod_tolerance",
+                                       "lod_camera_distance", "lod_pixels"}
 
 
 def _cmd_grow(ns, say) -> int:
@@ -407,13 +409,12 @@ def _cmd_simulate(ns, say) -> int:
     if not path.is_file():
         raise FileNotFoundError(f"node tree file not found: {str(path)!r} (write one with 'treesway grow')")
     tree = NodeTree.load(path)
-    import time
-
     t0 = time.perf_counter()
     with _progress(ns.quiet, _frame_count(s)) as bar:
         motion = simulate_tree(tree, wind=s.wind, wind_options=s.wind_options, reading=s.reading,
-                               integrator=s.integrator, integrator_options=s.integrator_options, duration=s.duration, frame_rate=s.frame_rate, dt=s.dt,
-                               seed=s.seed, material=s.material or None, gravity=s.gravity, progress=bar)
+                               integrator=s.integrator, integrator_options=s.integrator_options,
+                               duration=s.duration, frame_rate=s.frame_rate, dt=s.dt, seed=s.seed,
+                               material=s.material or None, gravity=s.gravity, progress=bar)
     if not motion.ok:
         raise _RunFailed(f"the simulation diverged: {motion.message}; nothing was written")
     motion = dataclasses.replace(motion, settings={**motion.settings, "tree": path.stem})
