@@ -179,6 +179,12 @@ def test_treesway_bake_with_no_arguments(tmp_path):
     np.testing.assert_allclose(first, tree.node_position, atol=2e-3)
     moved = np.linalg.norm(last - tree.node_position, axis=1).max()
     assert 0.01 < moved < 2.0
+    # What usdchecker runs (UsdValidation in this usd-core) reports no errors on the baked file.
+    from pxr import UsdValidation
+
+    context = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    errors = [e for e in context.Validate(stage) if e.GetType() == UsdValidation.ValidationErrorType.Error]
+    assert not errors, [e.GetErrorAsString() for e in errors]
     data = stage.GetRootLayer().customLayerData
     assert data["treeswaySettings"]["tree"] == DEFAULT_PRESET
     assert math.isclose(data["treeswaySettings"]["wind"]["speed"], 7.0)
