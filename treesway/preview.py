@@ -514,6 +514,7 @@ def render_gif(
         leaf_sc = ax.scatter(leaf_xy[:, 0], leaf_xy[:, 1], s=np.maximum(leaf_size * _pt_per_m(ax), 1.2) ** 2,
                              c=_LEAF, alpha=0.55, linewidths=0, zorder=2.5)
     images = []
+    palette = None
     for f, p in zip(frames, pts):
         segs, rad = _segments(tree, p, side)
         wood.set_segments(segs)
@@ -526,10 +527,14 @@ def render_gif(
         label.set_text(text)
         fig.canvas.draw()
         rgba = np.asarray(fig.canvas.buffer_rgba())
-        images.append(Image.fromarray(rgba[..., :3].copy()).quantize(colors=64, method=Image.Quantize.MEDIANCUT))
+        frame_rgb = Image.fromarray(rgba[..., :3].copy())
+        if palette is None:  # one palette for every frame: no colour flicker, and smaller files
+            palette = frame_rgb.quantize(colors=48, method=Image.Quantize.MEDIANCUT)
+        images.append(frame_rgb.quantize(palette=palette, dither=Image.Dither.NONE))
     duration_ms = int(round(1000.0 * stride / motion.frame_rate))
     buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=max(duration_ms, 20), loop=0)
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=max(duration_ms, 20), loop=0,
+                   optimize=True)
     with atomic_output(target) as tmp:
         tmp.write_bytes(buf.getvalue())
     return PreviewReport(path=target, moment_time=motion.frame_time[frames], max_tip_displacement=max_tip,
