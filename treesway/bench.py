@@ -296,18 +296,16 @@ def _cantilever_rows(segments: list[int], step_cap: int, say: Callable[[str], No
 # -- 2. preset tree under turbulent wind -----------------------------------------------------------------
 
 
-def _tree_rows(preset: str, budgets: list[int], duration: float, ref_dt: float, implicit_dts: list[float],
-               explicit_step_cap: int, say: Callable[[str], None],
-               twig_length_cutoff: float | None = None) -> tuple[list[BenchRow], dict]:
+def _tree_rows(preset: str, placements: list[NodePlacement], duration: float, ref_dt: float,
+               implicit_dts: list[float], explicit_step_cap: int,
+               say: Callable[[str], None]) -> tuple[list[BenchRow], dict]:
     from treesway.pipeline import grow_tree_report  # the pipeline grows presets (treesway imports all)
 
     wind = WindTurbulent(mean_speed=6.0, intensity=0.25, length_scale=8.0, seed=7, ramp=0.5)
     material = Material()
     trees, models, skipped = [], {}, []
-    for budget in budgets:
-        # the full run shortens the twig cutoff so its finest budget really places 2 000 nodes
-        rep = grow_tree_report(preset, placement=NodePlacement(node_budget=budget, max_segment_length=0.05,
-                                                               twig_length_cutoff=twig_length_cutoff))
+    for placement in placements:
+        rep = grow_tree_report(preset, placement=placement)
         t0 = time.perf_counter()
         try:
             model = build_model(rep.tree, material)
@@ -660,15 +658,20 @@ def run_bench(output_dir: str | os.PathLike, *, quick: bool = False,
     say(f"treesway bench ({'quick' if quick else 'full'}) on {machine}")
     if quick:
         rows = _cantilever_rows([6, 12], step_cap=600, say=say, implicit_dts=(1 / 24, 1 / 96), max_duration=0.5)
-        tree_rows, tree_info = _tree_rows(preset, [250], duration=1.0, ref_dt=1 / 96, implicit_dts=[1 / 24],
-                                          explicit_step_cap=400, say=say)
+        tree_rows, tree_info = _tree_rows(preset, [NodePlacement()], duration=1.0, ref_dt=1 / 96,
+                                          implicit_dts=[1 / 24], explicit_step_cap=400, say=say)
         points, bounds = _stability([4, 8], [0.5, 0.95, 1.05, 2.0], steps=300, literal_time=0.3,
                                     bisect_segments=[8], say=say)
     else:
         rows = _cantilever_rows([6, 12, 24, 48], step_cap=6000, say=say)
-        tree_rows, tree_info = _tree_rows(preset, [250, 700, 2000], duration=3.0, ref_dt=1 / 240,
-                                          implicit_dts=[1 / 24, 1 / 48, 1 / 96], explicit_step_cap=3000, say=say,
-                                          twig_length_cutoff=0.05)
+        # Coarse to fine: the default placement (336 nodes on broadleaf), a quarter-metre spacing
+        # (1 305), and a 2 000-node budget with 5 cm spacing and 5 cm twig cutoff. (Node budgets
+        # well below the default raise the twig cutoff until whole branches ride as rigid mass on
+        # thin wood, which makes a far floppier tree, so coarse trees here come from spacings.)
+        placements = [NodePlacement(), NodePlacement(max_segment_length=0.25),
+                      NodePlacement(node_budget=2000, max_segment_length=0.05, twig_length_cutoff=0.05)]
+        tree_rows, tree_info = _tree_rows(preset, placements, duration=3.0, ref_dt=1 / 240,
+                                          implicit_dts=[1 / 24, 1 / 48, 1 / 96], explicit_step_cap=3000, say=say)
         points, bounds = _stability([4, 8, 16, 32], [0.25, 0.5, 0.9, 0.98, 1.02, 1.1, 2.0, 4.0], steps=1000,
                                     literal_time=1.0, bisect_segments=[4, 8, 16, 32], say=say)
     rows = rows + tree_rows
