@@ -58,8 +58,10 @@ directed triples of a pair share it: ``K_ab->b = k_ab / (2 l_b^2)`` [N/m], so th
 explicit step is set by bending). Masses are lumped: half of each segment's ``rho A l`` to each end,
 plus riders (``rho V``) and leaves (``leaf_mass_per_area * area``). Air damping ``K_air = 2 zeta
 omega_1 m`` (mass-proportional, so the first mode gets exactly the damping ratio ``zeta``;
-``omega_1`` from subspace inverse iteration on the balanced rest stiffness). Drag uses
-``node_drag_coefficient_area`` (C_d A of wood silhouette plus leaves).
+``omega_1`` from subspace inverse iteration on the balanced rest stiffness). Drag is cross-flow:
+each segment's wood silhouette ``C_d 2 r_mean l`` (half to each end) is scaled by ``|sin theta|``
+between the segment's current tangent and the relative flow; riders and leaves are isotropic
+(``node_drag_coefficient_area`` is the broadside total).
 
 Gravity (sag-free): the grown shape is the shape at rest *under gravity*. build_model solves for the
 stress-free shape ``x*`` (the rest lengths and directions stored in the model) with
@@ -239,7 +241,9 @@ class SwayModel:
         node_fixed: (N,), bool.
         node_damping: K_air [N s/m], (N,).
         node_drag_area: projected wood area + one-sided leaf area [m^2], (N,).
-        node_drag_coefficient_area: sum of C_d * A of wood and leaves [m^2], (N,); what drag uses.
+        node_drag_coefficient_area: sum of C_d * A of wood (broadside) and leaves [m^2], (N,); the
+            largest value; :meth:`drag_force` scales each segment's wood part by ``|sin theta|`` to
+            the flow.
         node_balance_force: [N], (N, 3); constant round-off residual that makes the rest exact.
         gravity: [m/s^2], (3,); zero when gravity is off.
         segment_stiffness: K_dis [N/m], (N,); of the segment ending at each node (0 for the root).
@@ -416,6 +420,11 @@ class SwayModel:
         const = self.node_mass[:, None] * self.gravity[None, :] + self.node_balance_force
         const[self.node_fixed] = 0.0
         w["const"] = const
+        # cross-flow drag: per-segment half silhouettes, isotropic node parts, parent scatter
+        w["drag_half"], w["drag_iso"] = _drag_parts(self.node_tree, self.material)
+        w["drag_parent"] = np.ascontiguousarray(parent[1:], dtype=np.int64)
+        w["drag_gather"] = sp.csr_matrix((np.ones(n - 1), (parent[1:], np.arange(n - 1))), shape=(n, n - 1))
+        w["drag_scale"] = np.where(self.node_fixed, 0.0, 0.5 * self.material.air_density)
 
     def _link_units(self, position: np.ndarray) -> None:
         """Fill the work buffers: link vectors, lengths and the +/- unit table (few numpy calls: the
@@ -485,18 +494,54 @@ class SwayModel:
         return out
 
     def drag_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray) -> np.ndarray:
-        """Aerodynamic drag ``0.5 rho_air sum(C_d A) |u_rel| u_rel``, ``u_rel = wind - velocity`` [N], (N, 3).
+        """Aerodynamic drag ``0.5 rho_air C_d A(u_rel) |u_rel| u_rel``, ``u_rel = wind - velocity`` [N], (N, 3).
 
-        ``position`` is accepted for interface symmetry (the drag area does not depend on it).
-        Fixed nodes get zero rows.
+        ``A`` is the area the node presents *across the relative flow*: each node segment (radius
+        ``r_mean``, length ``l``, unit tangent ``t`` taken at the **current** ``position``) shows the
+        silhouette ``2 r_mean l |sin theta| = 2 r_mean l sqrt(1 - (t . u_hat)^2)`` to a flow along
+        ``u_hat``, lumped half to each end node (each end with its own ``u_rel``); riders' areas and
+        foliage stay isotropic. So a branch in a flow along its axis feels no wood drag, and across
+        it the full ``C_d 2 r l``. With ``|u| sin theta = sqrt(|u|^2 - (t.u)^2)`` no division by the
+        speed is needed (no 0/0 in still air). :attr:`node_drag_coefficient_area` is the broadside
+        (largest) value. Fixed nodes get zero rows.
+
+        Args:
+            position: [m], (N, 3); sets the segment tangents.
+            velocity: [m/s], (N, 3).
+            wind_velocity: [m/s], (N, 3), the air velocity at each node.
         """
+        position = self._check_position(position)
         velocity = self._check_position(velocity, "velocity")
         wind_velocity = self._check_position(wind_velocity, "wind_velocity")
+        w = self._work
         rel = wind_velocity - velocity
-        speed = np.sqrt(np.einsum("ij,ij->i", rel, rel))
-        coef = 0.5 * self.material.air_density * self.node_drag_coefficient_area * speed
-        coef[self.node_fixed] = 0.0
-        return rel * coef[:, None]
+        rx, ry, rz = rel[:, 0], rel[:, 1], rel[:, 2]
+        speed2 = rx * rx + ry * ry + rz * rz
+        coef = np.sqrt(speed2)
+        coef *= w["drag_iso"]
+        par = w["drag_parent"]
+        px, py, pz = position[:, 0], position[:, 1], position[:, 2]
+        dx = px[1:] - px.take(par)
+        dy = py[1:] - py.take(par)
+        dz = pz[1:] - pz.take(par)
+        inv_dd = 1.0 / (dx * dx + dy * dy + dz * dz)
+        # child end: its own relative flow
+        tu = dx * rx[1:] + dy * ry[1:] + dz * rz[1:]
+        cross2 = speed2[1:] - tu * tu * inv_dd
+        np.maximum(cross2, 0.0, out=cross2)
+        np.sqrt(cross2, out=cross2)
+        cross2 *= w["drag_half"]
+        coef[1:] += cross2
+        # parent end: the parent's relative flow
+        tu = dx * rx.take(par) + dy * ry.take(par) + dz * rz.take(par)
+        cross2 = speed2.take(par) - tu * tu * inv_dd
+        np.maximum(cross2, 0.0, out=cross2)
+        np.sqrt(cross2, out=cross2)
+        cross2 *= w["drag_half"]
+        coef += w["drag_gather"] @ cross2
+        coef *= w["drag_scale"]  # 0.5 rho_air, 0 on fixed nodes
+        rel *= coef[:, None]
+        return rel
 
     def damping_force(self, velocity: np.ndarray) -> np.ndarray:
         """Air damping ``-K_air v`` [N], shape (N, 3); zero rows on fixed nodes."""
@@ -797,12 +842,28 @@ def _lumped(tree: NodeTree, material: Material):
     mass = 0.5 * seg_mass.copy()
     mass += np.bincount(parent[1:], weights=0.5 * seg_mass[1:], minlength=n)
     mass += material.density * tree.node_rider_volume + material.leaf_mass_per_area * tree.node_leaf_area
-    proj = np.zeros(n)
-    proj[1:] = (r[1:] + r_base[1:]) * seg_len[1:]  # 2 r_mean l
+    proj = _segment_silhouette(tree)
     wood = 0.5 * proj + np.bincount(parent[1:], weights=0.5 * proj[1:], minlength=n) + tree.node_rider_area
     drag_area = wood + tree.node_leaf_area
     cda = material.wood_drag_coefficient * wood + material.leaf_drag_coefficient * tree.node_leaf_area
     return mass, drag_area, cda
+
+
+def _segment_silhouette(tree: NodeTree) -> np.ndarray:
+    """Broadside silhouette ``2 r_mean l`` [m^2] of the segment ending at each node, (N,); 0 for the root."""
+    r = tree.node_radius
+    out = np.zeros(tree.node_count)
+    out[1:] = (r[1:] + _segment_base_radius(tree)[1:]) * tree.segment_length[1:]
+    return out
+
+
+def _drag_parts(tree: NodeTree, material: Material) -> tuple[np.ndarray, np.ndarray]:
+    """The two parts of the cross-flow drag: per segment ``C_d,wood * 2 r_mean l / 2`` [m^2] (half to
+    each end node; scaled by ``|sin theta|`` in the flow), (N - 1,), and per node the isotropic
+    ``C_d,wood * rider_area + C_d,leaf * leaf_area`` [m^2], (N,)."""
+    half = 0.5 * material.wood_drag_coefficient * _segment_silhouette(tree)[1:]
+    iso = material.wood_drag_coefficient * tree.node_rider_area + material.leaf_drag_coefficient * tree.node_leaf_area
+    return np.ascontiguousarray(half, dtype=np.float64), np.ascontiguousarray(iso, dtype=np.float64)
 
 
 def _rest_directions(model_like: "SwayModel", x_star: np.ndarray):

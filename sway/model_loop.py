@@ -142,6 +142,45 @@ class ModelLoop:
         return out
 
 
+    def drag_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray) -> np.ndarray:
+        """Cross-flow drag per node, one segment end at a time [N], (N, 3) (see SwayModel.drag_force).
+
+        Node k's coefficient is ``C_d,wood (rider area) + C_d,leaf (leaf area)`` times ``|u|`` plus,
+        for every segment touching k, ``C_d,wood r_mean l |u| |sin theta|`` (half the segment's
+        silhouette ``2 r_mean l``), with ``theta`` the angle between the segment's current tangent
+        and k's relative flow ``u``; the force is ``0.5 rho_air coefficient u``.
+        """
+        model = self.model
+        tree = model.node_tree
+        mat = model.material
+        n = model.node_count
+        parent = tree.node_parent
+        pos = np.asarray(position, dtype=float).tolist()
+        rel = (np.asarray(wind_velocity, dtype=float) - np.asarray(velocity, dtype=float)).tolist()
+        radius = tree.node_radius
+        branch = tree.skeleton.point_branch[tree.node_point]
+        out = np.zeros((n, 3))
+        for k in range(n):
+            if model.node_fixed[k]:
+                continue
+            u = rel[k]
+            speed = math.sqrt(_dot(u, u))
+            coef = (mat.wood_drag_coefficient * tree.node_rider_area[k]
+                    + mat.leaf_drag_coefficient * tree.node_leaf_area[k]) * speed
+            segments = ([k] if k > 0 else []) + [c for c in self.neighbours[k] if c < n and parent[c] == k]
+            for c in segments:
+                p = int(parent[c])
+                # a segment starting a new branch uses the lateral's own radius at both ends
+                r_base = radius[c] if branch[c] != branch[p] else radius[p]
+                half_area = 0.5 * (radius[c] + r_base) * tree.segment_length[c]  # half of 2 r_mean l
+                t, _ = _unit(_sub(pos[c], pos[p]))
+                along = _dot(t, u)
+                sin_speed = math.sqrt(max(speed * speed - along * along, 0.0))  # |u| |sin theta|
+                coef += mat.wood_drag_coefficient * half_area * sin_speed
+            out[k] = 0.5 * mat.air_density * coef * np.asarray(u)
+        return out
+
+
 def internal_force_loop(model: SwayModel, position: np.ndarray) -> np.ndarray:
     """The model's internal force by the per-node loop [N], (N, 3) (sets up a :class:`ModelLoop`)."""
     return ModelLoop(model).internal_force(position)

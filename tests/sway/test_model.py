@@ -122,10 +122,53 @@ def test_drag_and_damping_forces():
     v = np.zeros((n, 3))
     v[:, 0] = 1.0
     f = m.drag_force(m.rest_position, v, wind)
-    expected = 0.5 * WOOD.air_density * m.node_drag_coefficient_area * 4.0 * 4.0
-    assert np.allclose(f[1:, 0], expected[1:]) and np.all(f[:, 1:] == 0) and np.all(f[0] == 0)
+    broadside = 0.5 * WOOD.air_density * m.node_drag_coefficient_area * 4.0 * 4.0
+    # along the flow only, never more than broadside, zero on the fixed root
+    assert np.all(f[:, 1:] == 0) and np.all(f[0] == 0)
+    assert np.all(f[1:, 0] > 0) and np.all(f[1:, 0] <= broadside[1:] * (1 + 1e-12))
+    assert np.allclose(f, ModelLoop(m).drag_force(m.rest_position, v, wind), rtol=1e-12, atol=1e-15)
     d = m.damping_force(v)
     assert np.allclose(d[1:, 0], -m.node_damping[1:]) and np.all(d[0] == 0)
+
+
+def test_drag_area_is_the_silhouette_across_the_flow():
+    """A straight vertical rod: flow along its axis feels no wood drag; across it the full 2 r l."""
+    r, length, segs = 0.01, 1.0, 10
+    rod = cantilever(length=length, radius=r, segment_count=segs)
+    m = build_model(rod, WOOD, gravity=False)
+    n = m.node_count
+    x = m.rest_position
+    still = np.zeros((n, 3))
+    speed = 3.0
+    along = m.drag_force(x, still, np.tile([0.0, 0.0, speed], (n, 1)))
+    assert np.abs(along).max() < 1e-12
+    across = m.drag_force(x, still, np.tile([speed, 0.0, 0.0], (n, 1)))
+    seg_l = length / segs
+    area = np.full(n, 2 * r * seg_l)  # half of each neighbouring segment's 2 r l
+    area[-1] = r * seg_l
+    expected = 0.5 * WOOD.air_density * WOOD.wood_drag_coefficient * area * speed ** 2
+    assert np.allclose(across[1:, 0], expected[1:], rtol=1e-12) and np.all(across[:, 1:] == 0)
+    # at 30 degrees off the axis the silhouette is sin(30 deg) of broadside, drag along the flow
+    flow = speed * np.array([np.sin(np.pi / 6), 0.0, np.cos(np.pi / 6)])
+    oblique = m.drag_force(x, still, np.tile(flow, (n, 1)))
+    assert np.allclose(oblique[1:], 0.5 * expected[1:, None] * flow[None, :] / speed, rtol=1e-12)
+    # the tangent is the current one: the rod bent to horizontal sees a vertical flow broadside
+    bent = x[:, [2, 1, 0]]
+    up = m.drag_force(bent, still, np.tile([0.0, 0.0, speed], (n, 1)))
+    assert np.allclose(up[1:, 2], expected[1:], rtol=1e-12)
+
+
+def test_drag_vectorised_equals_loop_on_moving_tree():
+    m = build_model(tree29(), WOOD)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x = m.rest_position + 0.05 * rng.standard_normal((29, 3))
+        v = rng.standard_normal((29, 3))
+        wind = rng.standard_normal((29, 3)) * 4.0
+        f = m.drag_force(x, v, wind)
+        g = ModelLoop(m).drag_force(x, v, wind)
+        assert np.abs(f).max() > 1e-4
+        assert np.abs(f - g).max() <= 1e-10 * np.abs(g).max()
 
 
 # -- exactness, gradient and stiffness ----------------------------------------------------------

@@ -82,7 +82,11 @@ def test_tree_branches_respond_at_different_times_when_the_wind_runs():
         assert np.all(bend.max(axis=0) > 1e-3)
         first = np.array([np.argmax(bend[:, i] > 0.1 * bend[:, i].max()) for i in range(len(tips))])
         onset[label] = motion.frame_time[first]
-    assert np.ptp(onset["uniform"]) <= 0.1
+    # uniform wind: nearly together. Not exactly: the cross-flow drag gives branches that point
+    # along the wind (a and b, ~60 degrees off the vertical in x) about half their broadside load,
+    # so they reach 10 % of their peak a few frames apart (measured spread 0.125 s at 24 fps)
+    assert np.ptp(onset["uniform"]) <= 0.15
+    assert np.ptp(onset["running"]) >= 3.0 * np.ptp(onset["uniform"])
     # branch b reaches upstream (x = -1.1 m), branch a downstream (x = +1.3 m)
     assert onset["running"][1] - onset["running"][2] >= 0.25
     assert np.ptp(onset["running"]) >= 0.25
