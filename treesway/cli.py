@@ -201,6 +201,8 @@ def _add_export(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-preview", dest="preview", action="store_const", const=False, default=_S,
                    help="write no preview picture")
     g.add_argument("--gif", default=_S, metavar="GIF", help="also write an animated GIF of the sway")
+    g.add_argument("--motion", default=_S, metavar="NPZ",
+                   help="also write the motion (.npz) that 'treesway preview' reads")
     g.add_argument("--save-config", dest="save_config", default=None, metavar="TOML",
                    help="also write every setting of this bake to a TOML file that --config reads back")
     g.add_argument("--up-axis", default=_S, choices=["Z", "Y", "z", "y"], metavar="AXIS",
@@ -385,7 +387,7 @@ def _motion_line(motion, seconds: float, settings: BakeSettings) -> str:
 # Top-level settings each subcommand takes from its flags (tables come through "table.key" dests).
 _GROW_KEYS = {"steps", "seed"}
 _SIM_KEYS = {"seed", "reading", "integrator", "duration", "frame_rate", "dt", "gravity"}
-_BAKE_KEYS = _GROW_KEYS | _SIM_KEYS | {"output", "preview", "gif", "up_axis", "reduce_tolerance", "lod_tolerance",
+_BAKE_KEYS = _GROW_KEYS | _SIM_KEYS | {"output", "preview", "gif", "motion", "up_axis", "reduce_tolerance", "lod_tolerance",
                                        "lod_camera_distance", "lod_pixels"}
 
 
@@ -457,7 +459,8 @@ def _cmd_bake(ns, say) -> int:
             raise _RunFailed(f"{result.message}; nothing was written")
         raise _RunFailed(f"the simulation diverged: {result.message}; nothing was written")
     say(_motion_line(result.motion, result.seconds.get("simulate", 0.0), s))
-    written = [f"{p} ({_size(p)})" for p in (result.output, result.preview, result.gif) if p is not None]
+    written = [f"{p} ({_size(p)})" for p in (result.output, result.preview, result.gif, result.motion_file)
+               if p is not None]
     say("wrote " + ", ".join(written))
     return EXIT_OK
 
@@ -473,7 +476,7 @@ def _read_motion(path: Path):
         except ImportError:
             raise _RunFailed(
                 f"{path}: reading a baked USD file needs export.usd.read_motion, which this build lacks; "
-                "preview the motion.npz from 'treesway simulate' instead"
+                "preview a motion.npz instead (from 'treesway simulate', or 'treesway bake --motion motion.npz')"
             ) from None
         return read_motion(path)
     if path.suffix.lower() != ".npz":

@@ -94,6 +94,7 @@ TOP_LEVEL_OPTIONS: dict[str, _Option] = {
     "output": _Option(str, "USD file to write (.usda, .usdc or .usdz)"),
     "preview": _Option((str, bool), "preview picture to write (.png), or false for none"),
     "gif": _Option((str, bool), "animated GIF of the sway to write, or false for none"),
+    "motion": _Option((str, bool), "also write the motion (.npz) that 'treesway preview' reads, or false"),
 }
 
 # Tables of a config file: [wind] (kind + the wind's own options), [material], [placement],
@@ -127,6 +128,7 @@ class BakeSettings:
         output: USD path.
         preview: PNG path or None (by default the output's name with ``.png``).
         gif: GIF path or None.
+        motion: path of a motion ``.npz`` to write too, or None.
     """
 
     tree: str = DEFAULT_PRESET
@@ -151,6 +153,7 @@ class BakeSettings:
     output: str = "tree.usda"
     preview: str | None = "tree.png"
     gif: str | None = None
+    motion: str | None = None
 
     def to_dict(self) -> dict:
         """Plain data (TOML/JSON-friendly; None values left out), in config-file spelling."""
@@ -159,7 +162,7 @@ class BakeSettings:
             value = getattr(self, f.name)
             if f.name in ("wind_options",):
                 continue
-            if value is None and f.name in ("preview", "gif"):
+            if value is None and f.name in ("preview", "gif", "motion"):
                 value = False  # "no picture" (None elsewhere means "the default", which is left out)
             if value is None:
                 continue
@@ -409,7 +412,7 @@ def settings_from_mapping(
             problem = opt.check(value)
             if problem:
                 raise ConfigError(f"{key} = {value!r} {problem}", source=source, line=place[0], column=place[1])
-        if key in ("preview", "gif"):
+        if key in ("preview", "gif", "motion"):
             if value is True:
                 raise ConfigError(f"{key} = true: give a file name, or false for none",
                                   source=source, line=place[0], column=place[1])

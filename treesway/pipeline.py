@@ -79,6 +79,7 @@ class BakeResult:
         output: path of the USD file written (None when not ok).
         preview: path of the preview PNG written (None when not asked or not ok).
         gif: path of the GIF written (None when not asked or not ok).
+        motion_file: path of the motion .npz written (None when not asked or not ok).
         usd_report: what ``export.usd.write_usd`` reported.
         seconds: wall time of each stage [s]: ``grow``, ``simulate``, ``export``, ``preview`` (and
             ``lod`` when a level of detail was chosen).
@@ -93,6 +94,7 @@ class BakeResult:
     output: Path | None = None
     preview: Path | None = None
     gif: Path | None = None
+    motion_file: Path | None = None
     usd_report: Any = None
     seconds: dict = field(default_factory=dict)
     lod: Any = None
@@ -355,7 +357,8 @@ def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None, motion:
 
 def _check_output_folders(settings: BakeSettings) -> None:
     """Fail before the (long) run when a file could not be written afterwards."""
-    for what, path in (("output", settings.output), ("preview", settings.preview), ("gif", settings.gif)):
+    for what, path in (("output", settings.output), ("preview", settings.preview), ("gif", settings.gif),
+                       ("motion", settings.motion)):
         if not path:
             continue
         p = Path(path)
@@ -372,6 +375,8 @@ def _check_output_folders(settings: BakeSettings) -> None:
         raise ValueError(f"unknown preview suffix of {settings.preview!r}: the preview is a .png")
     if settings.gif and Path(settings.gif).suffix.lower() != ".gif":
         raise ValueError(f"unknown animation suffix of {settings.gif!r}: give a .gif")
+    if settings.motion and Path(settings.motion).suffix.lower() != ".npz":
+        raise ValueError(f"unknown motion suffix of {settings.motion!r}: a motion file is a .npz")
 
 
 def _wants_lod(settings: BakeSettings) -> bool:
@@ -471,9 +476,13 @@ def bake_settings(settings: BakeSettings, *, progress: Callable | None = None,
 
         gif = render_gif(motion, settings.gif).path
     seconds["preview"] = time.perf_counter() - t0
+    motion_file = None
+    if settings.motion:
+        motion.save(settings.motion)
+        motion_file = Path(settings.motion)
     return BakeResult(ok=True, message="", settings=settings, grow=grow, motion=motion,
-                      output=Path(settings.output), preview=preview, gif=gif, usd_report=report, seconds=seconds,
-                      lod=lod)
+                      output=Path(settings.output), preview=preview, gif=gif, motion_file=motion_file,
+                      usd_report=report, seconds=seconds, lod=lod)
 
 
 def bake(

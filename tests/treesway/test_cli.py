@@ -274,6 +274,18 @@ def test_bake_small_tree_writes_usd_with_settings_and_a_preview(tmp_path, capsys
     assert png.stat().st_size > 1000
 
 
+def test_bake_also_writes_the_motion_for_preview(tmp_path, capsys):
+    usd, npz = tmp_path / "t.usda", tmp_path / "t.npz"
+    code, out, err = run(capsys, "bake", *SMALL, *SHORT, "-o", str(usd), "--no-preview", "--motion", str(npz))
+    assert code == EXIT_OK, err
+    m = Motion.load(npz)
+    assert m.frame_count == 7 and m.settings["tree"] == "sapling"
+    code, out, err = run(capsys, "preview", str(npz), "-o", str(tmp_path / "again.png"))
+    assert code == EXIT_OK and (tmp_path / "again.png").is_file()
+    code, _, err = run(capsys, "bake", *SMALL, *SHORT, "-o", str(usd), "--motion", str(tmp_path / "m.txt"))
+    assert code == EXIT_USAGE and ".npz" in one_line_error(err, command="bake")
+
+
 def test_bake_no_preview(tmp_path, capsys):
     usd = tmp_path / "t.usdc"
     code, out, err = run(capsys, "bake", *SMALL, *SHORT, "-o", str(usd), "--no-preview")
