@@ -38,7 +38,7 @@ def _free_dofs(model: Any) -> np.ndarray:
     return np.flatnonzero(np.repeat(free, 3))
 
 
-def max_angular_frequency(model: Any, position: np.ndarray | None = None) -> float:
+def max_angular_frequency(model: Any, position: np.ndarray | None = None, *, axial: bool = True) -> float:
     """Largest natural angular frequency omega_max [rad/s] of the model linearised at ``position``.
 
     It is ``sqrt(lambda_max)`` of ``M^-1 K`` on the free degrees of freedom, with ``K`` the model's
@@ -51,8 +51,11 @@ def max_angular_frequency(model: Any, position: np.ndarray | None = None) -> flo
     Args:
         model: a SwayModel.
         position: [m], (N, 3); linearisation point, default the rest state.
+        axial: include the segments' axial springs (False: ``model.stiffness_matrix(..., axial=False)``,
+            the bending-limited value of an inextensible model, whose lengths are a constraint).
     """
-    K = sp.csr_matrix(model.stiffness_matrix() if position is None else model.stiffness_matrix(position))
+    kw = {} if axial else {"axial": False}
+    K = sp.csr_matrix(model.stiffness_matrix(**kw) if position is None else model.stiffness_matrix(position, **kw))
     free = _free_dofs(model)
     if free.size == 0:
         return 0.0
@@ -114,6 +117,16 @@ class Integrator:
     model.drag_force(x, v, wind.velocity(t, x))``; fixed nodes never move (their inverse mass is 0
     and their velocity is held at 0).
 
+    Inextensible models (``model.axial`` is ``"inextensible"``): every method ends each step by
+    projecting the new positions onto the grown segment lengths (``model.project_lengths``, follow
+    the leader) and replacing the new velocity by the one that reaches the projected positions
+    (symplectic Euler: ``v1 = (P(x1) - x0) / dt``; Verlet: the half-step velocity, likewise; implicit:
+    ``v1 = (P(x1) - X) / a`` of its scheme ``x1 = X + a v1``). The (softened) axial springs still act,
+    but the projection removes the stretch they would allow, and :meth:`stable_step` leaves them out
+    of ``omega_max`` (the step is bending-limited). The projection is first order in the constraint
+    (no velocity projection, as in SHAKE); Verlet's final velocity may keep a small axial part,
+    which the next step's projection removes.
+
     Args:
         model: the SwayModel to advance.
         safety: factor (0, 1] applied to the explicit stability limit ``2 / omega_max`` by
@@ -142,6 +155,11 @@ class Integrator:
         self._omega_max: float | None = None
         self._has_damping = hasattr(model, "damping_force")
         self._node_damping = np.asarray(getattr(model, "node_damping", np.zeros(n)), dtype=np.float64)
+        axial = getattr(model, "axial", None)
+        #: True when the model's axial mode is "inextensible": every step ends with
+        #: ``model.project_lengths`` and a velocity consistent with the projected positions.
+        self.inextensible = (str(getattr(axial, "value", axial)).lower() == "inextensible"
+                             and callable(getattr(model, "project_lengths", None)))
 
     # -- forces ----------------------------------------------------------------------------------
 
@@ -162,10 +180,21 @@ class Integrator:
     # -- interface -------------------------------------------------------------------------------
 
     def omega_max(self) -> float:
-        """Largest natural angular frequency of the model at rest [rad/s] (cached)."""
+        """Largest natural angular frequency of the model at rest [rad/s] (cached). For an
+        inextensible model the axial springs are left out: the lengths are held by the projection,
+        so the step is bending-limited."""
         if self._omega_max is None:
-            self._omega_max = max_angular_frequency(self.model)
+            self._omega_max = max_angular_frequency(self.model, axial=not self.inextensible)
         return self._omega_max
+
+    def _project(self, x_new: np.ndarray, x_base: np.ndarray, velocity: np.ndarray, scale: float) -> None:
+        """Inextensible mode: project ``x_new`` onto the grown segment lengths (in place) and set
+        ``velocity = (x_new - x_base) / scale`` so that the velocity moves the nodes to where the
+        constraint put them (``x_base`` must not alias ``x_new``)."""
+        self.model.project_lengths(x_new, out=x_new)
+        np.subtract(x_new, x_base, out=velocity)
+        velocity *= 1.0 / scale
+        velocity *= self._free
 
     def stable_step(self) -> float:
         """Largest step [s] this method can take on the model: ``safety * 2 / omega_max`` for the
@@ -213,12 +242,16 @@ class IntegratorSymplecticEuler(Integrator):
         h = self._check_step(state_in, state_out, dt)
         x0, v0 = state_in.position, state_in.velocity
         f = self._force(float(state_in.time), x0, v0, wind)
+        if self.inextensible and state_out.position is x0:
+            x0 = x0.copy()  # the projection's velocity needs the start positions
         f *= self._inv_mass
         f *= h
         np.add(v0, f, out=state_out.velocity)
         state_out.velocity *= self._free
         np.multiply(state_out.velocity, h, out=f)
         np.add(x0, f, out=state_out.position)
+        if self.inextensible:
+            self._project(state_out.position, x0, state_out.velocity, h)
         state_out.time = float(state_in.time) + h
 
 
@@ -255,6 +288,9 @@ class IntegratorVerlet(Integrator):
         v_pred = (v0 + h * a0) * self._free
         v_half = (v0 + (0.5 * h) * a0) * self._free
         x1 = x0 + h * v_half
+        if self.inextensible:
+            self._project(x1, x0, v_half, h)
+            v_pred = 2.0 * v_half - v0 * self._free  # v0 + h a0 along the constrained path
         t1 = t0 + h
         f_int1 = self.model.internal_force(x1)
         w1 = wind.velocity(t1, x1)
@@ -516,6 +552,8 @@ class IntegratorImplicit(Integrator):
         if not converged and self.newton_iterations > 1:
             self.unconverged_steps += 1
         x1 = X + a * v1
+        if self.inextensible:
+            self._project(x1, X, v1, a)  # keeps x1 = X + a v1 of the scheme
         self._steps_since_update += 1
         if method is ImplicitMethod.BDF2:
             self._history = (t0 + h, h, x0, v0, x1.copy())

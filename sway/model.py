@@ -651,7 +651,8 @@ class SwayModel:
         w["k_pattern"] = pattern
         return pattern
 
-    def stiffness_matrix(self, position: np.ndarray | None = None, *, reading: ModelReading | None = None) -> sp.csr_matrix:
+    def stiffness_matrix(self, position: np.ndarray | None = None, *, reading: ModelReading | None = None,
+                         axial: bool = True) -> sp.csr_matrix:
         """Tangent stiffness ``K = -d(internal_force)/dx`` [N/m], sparse (3N, 3N), CSR.
 
         Exact to round-off: segment terms analytically, direction terms by the complex-step
@@ -662,6 +663,8 @@ class SwayModel:
         Args:
             position: where to linearise [m], (N, 3); the rest shape if None.
             reading: linearise another reading's forces (default: the model's own).
+            axial: include the segments' distance (axial) springs; False leaves them out, e.g. for
+                the bending-limited stable step of an inextensible model (lengths are a constraint).
         """
         position = self.rest_position if position is None else self._check_position(position)
         reading = self.reading if reading is None else ModelReading(reading)
@@ -691,7 +694,7 @@ class SwayModel:
         d = ext[:, 1:n] - ext[:, self.node_tree.node_parent[1:]]
         length = np.sqrt(_dot(d, d))
         unit = d / length
-        ks = w["seg_k"]
+        ks = w["seg_k"] if axial else np.zeros_like(w["seg_k"])
         kt = ks * (1.0 - w["seg_l0"] / length)
         ke = (ks - kt)[None, None, :] * unit[:, None, :] * unit[None, :, :] + kt[None, None, :] * np.eye(3)[:, :, None]
         sign = np.array([[1.0, -1.0], [-1.0, 1.0]])

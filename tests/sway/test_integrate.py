@@ -329,3 +329,60 @@ def test_literal_reading_buckles_and_the_message_points_to_balanced():
     balanced = build_model(cantilever(segment_count=9), gravity=False)
     ok = simulate(balanced, WindCalm(), duration=1.0, start_state=start)
     assert ok.ok and np.abs(ok.displacement()).max() < 2e-6
+
+
+# -- inextensible branches ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sapling_models():
+    from sway.material import Material
+    from tests.sway.test_model_trees import tree29
+
+    soft = Material(youngs_modulus=2e8)  # supple: a strong gust bends it by about a metre
+    return {axial: build_model(tree29(), soft, axial=axial) for axial in ("softened", "inextensible")}
+
+
+@pytest.mark.parametrize("name", ["symplectic-euler", "verlet", "implicit"])
+def test_inextensible_keeps_lengths_under_a_strong_gust(sapling_models, name):
+    gust = WindGust(speed=25.0, direction=(1.0, 0.0, 0.0), start=0.05)
+    result = {}
+    for axial, model in sapling_models.items():
+        motion = simulate(model, gust, integrator=name, duration=0.4).raise_for_status()
+        d = motion.displacement()
+        assert np.abs(d).max() > 0.3  # it really bends
+        stretch = max(model.max_stretch(x) for x in motion.frame_position)
+        assert motion.max_stretch == pytest.approx(stretch, rel=1e-9, abs=1e-15)
+        result[axial] = motion.max_stretch
+    assert result["softened"] > 1e-2  # a rubber branch: several percent
+    assert result["inextensible"] < 1e-12
+
+
+@pytest.mark.parametrize("cls", EXPLICIT)
+def test_inextensible_stable_step_is_bending_limited(sapling_models, cls):
+    soft, inext = sapling_models["softened"], sapling_models["inextensible"]
+    free = inext.free_dof
+    k = inext.stiffness_matrix(axial=False).toarray()[np.ix_(free, free)]
+    m = inext.mass_matrix_diagonal[free]
+    lam = np.linalg.eigvalsh(k / np.sqrt(m)[:, None] / np.sqrt(m)[None, :])
+    integ = cls(inext)
+    assert integ.inextensible and not cls(soft).inextensible
+    assert integ.stable_step() == pytest.approx(0.8 * 2.0 / math.sqrt(lam[-1]), rel=1e-6)
+    assert integ.stable_step() > 1.5 * cls(soft).stable_step()  # the axial springs set the softened limit
+    # and the run at that step stays bounded, at rest lengths, with damping carrying it back
+    gust = WindGust(speed=10.0, direction=(1.0, 0.0, 0.0), start=0.0, stop=0.1)
+    motion = simulate(inext, gust, integrator=cls(inext), duration=0.5, dt=integ.stable_step())
+    assert motion.ok and motion.max_stretch < 1e-12
+    assert motion.settings["dt"] <= integ.stable_step()
+
+
+def test_inextensible_step_in_place_and_at_rest(sapling_models):
+    model = sapling_models["inextensible"]
+    for cls in ALL:
+        integ = cls(model)
+        state = model.rest_state()
+        integ.reset(state)
+        for _ in range(20):
+            integ.step(state, state, WindCalm(), 1e-3)  # in place: state_out is state_in
+        assert np.abs(state.position - model.rest_position).max() < 1e-12
+        assert np.abs(state.velocity).max() < 1e-9
