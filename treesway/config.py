@@ -22,6 +22,7 @@ __all__ = [
     "load_config",
     "settings_to_toml",
     "settings_from_mapping",
+    "did_you_mean",
     "docstring_attributes",
     "section_fields",
 ]
@@ -263,6 +264,14 @@ def section_fields(cls) -> dict[str, tuple[type, str]]:
     return out
 
 
+def did_you_mean(word: str, choices) -> str:
+    """``" (did you mean 'duration'?)"`` for a near miss among ``choices``, else ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1, cutoff=0.75)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def _kebab(key: str) -> str:
     return key.replace("_", "-")
 
@@ -403,7 +412,8 @@ def settings_from_mapping(
         if key not in TOP_LEVEL_OPTIONS:
             place = _key_place(text, None, raw_key)
             valid = ", ".join(sorted([*TOP_LEVEL_OPTIONS, *(f"[{s}]" for s in SECTIONS)]))
-            raise ConfigError(f"unknown key {raw_key!r} (valid keys: {valid})", source=source,
+            hint = did_you_mean(key, [*TOP_LEVEL_OPTIONS, *SECTIONS])
+            raise ConfigError(f"unknown key {raw_key!r}{hint}; valid keys: {valid}", source=source,
                               line=place[0], column=place[1])
         opt = TOP_LEVEL_OPTIONS[key]
         place = _key_place(text, None, raw_key)
@@ -459,7 +469,8 @@ def _section(key: str, table: dict, base: BakeSettings, cls, *, source: str, tex
         if fields_ is not None:
             if name not in fields_:
                 valid = ", ".join(_kebab(n) for n in fields_)
-                raise ConfigError(f"unknown key {raw!r} in [{key}] (valid keys: {valid})",
+                hint = did_you_mean(_kebab(name), [_kebab(n) for n in fields_])
+                raise ConfigError(f"unknown key {raw!r} in [{key}]{hint}; valid keys: {valid}",
                                   source=source, line=place[0], column=place[1])
             v = _check_type(v, fields_[name][0], name=f"{key}.{_kebab(name)}", source=source, place=place)
         merged[name] = v

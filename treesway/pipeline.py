@@ -14,7 +14,7 @@ from growth.nodes import NodeTree
 from sway.material import Material
 from sway.motion import Motion
 from treesway import __version__
-from treesway.config import DEFAULT_PRESET, BakeSettings, ConfigError, section_fields
+from treesway.config import DEFAULT_PRESET, BakeSettings, ConfigError, did_you_mean, section_fields
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -121,8 +121,8 @@ def load_lsystem(source: str | os.PathLike):
         return load_rules(p)
     if source not in preset_names():
         raise ValueError(
-            f"unknown preset {source!r}; valid presets: {', '.join(preset_names())} "
-            "(or give the path of a .rules file)"
+            f"unknown preset {source!r}{did_you_mean(source, preset_names())}; valid presets: "
+            f"{', '.join(preset_names())} (or give the path of a .rules file)"
         )
     return load_preset(source)
 

@@ -81,7 +81,7 @@ def test_unknown_top_level_key_names_it_with_line_and_column(tmp_path):
         from_text(tmp_path, 'tree = "honda_2_6a"\n\n  durration = 3\n')
     e = info.value
     assert (e.line, e.column) == (3, 3)
-    assert str(e).startswith(f"{tmp_path / 'bake.toml'}:3:3: unknown key 'durration'")
+    assert str(e).startswith(f"{tmp_path / 'bake.toml'}:3:3: unknown key 'durration' (did you mean 'duration'?)")
     assert "duration" in str(e)  # the valid keys are listed
 
 

@@ -72,6 +72,8 @@ def test_stochastic_preset_is_reproducible_and_seed_changes_it():
 def test_load_lsystem_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown preset 'oak'; valid presets: .*honda_2_6a"):
         load_lsystem("oak")
+    with pytest.raises(ValueError, match=r"unknown preset 'popplar' \(did you mean 'poplar'\?\)"):
+        load_lsystem("popplar")
     with pytest.raises(FileNotFoundError, match="nope.rules"):
         load_lsystem(str(tmp_path / "nope.rules"))
     with pytest.raises(TypeError):
