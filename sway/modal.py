@@ -50,6 +50,7 @@ import scipy.sparse.linalg
 
 from sway.beam import ModalOscillators
 from sway.integrate import register_integrator
+from sway.wind import WindTurbulent
 
 __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
 
@@ -362,6 +363,7 @@ class IntegratorModal:
         self._osc = ModalOscillators(modes.omega, zeta)
         self._rest_load = self._phi @ self._rest_force
         self._wind_cache: tuple[Any, float, np.ndarray] | None = None
+        self._sampler: tuple[Any, Any] | None = None
         self._step_cache: dict[float, tuple] = {}
         self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the drag at both ends
         self._ff = np.empty((2, 3 * n))
@@ -413,12 +415,15 @@ class IntegratorModal:
         self._last = None
 
     def _wind_at_rest(self, wind: Any, time: float) -> np.ndarray:
+        if self._sampler is None or self._sampler[0] is not wind:
+            self._sampler = (wind, _RestWindSampler.build(wind, self._rest))
         hit = self._wind_cache
         # simulate snaps the state's time to the exact frame time, which may differ from our
         # t0 + dt in the last bits: compare with a tolerance far below any step.
         if hit is not None and hit[0] is wind and abs(hit[1] - time) <= 1e-9 * max(1.0, abs(time)):
             return hit[2]
-        w = np.asarray(wind.velocity(time, self._rest), dtype=float)
+        fast = self._sampler[1]
+        w = fast(time) if fast is not None else np.asarray(wind.velocity(time, self._rest), dtype=float)
         self._wind_cache = (wind, time, w)
         return w
 
@@ -491,6 +496,62 @@ class IntegratorModal:
         np.copyto(last[1], state_out.velocity)
         last[2][:, 0] = q
         last[2][:, 1] = qd
+
+
+class _RestWindSampler:
+    """Frozen turbulence (:class:`sway.wind.WindTurbulent`) at *fixed* points, cosines precomputed.
+
+    The wind is ``g(t) (U d + sum_m A_m cos(theta_nm - omega_m (t - start)))`` with
+    ``theta_nm = k_m . x_n + phi_m``. At fixed points (the modal method samples the rest positions)
+    ``cos(theta - omega tau) = cos(theta) cos(omega tau) + sin(theta) sin(omega tau)``, so after
+    computing ``cos(theta)`` and ``sin(theta)`` once, each sample is two (N, M) x (M, 3) products and
+    no cosine of N x M phases. The envelope ``g(t)`` is read from the wind itself at one point. The
+    sampler checks itself against ``wind.velocity`` once when built and is not used if they differ
+    (e.g. a future change of the wind's definition), nor for other winds or very large N x M.
+    """
+
+    def __init__(self, wind: WindTurbulent, position: np.ndarray) -> None:
+        self.wind = wind
+        theta = position @ np.asarray(wind.mode_wavevector).T + np.asarray(wind.mode_phase)[None, :]
+        self.cos = np.cos(theta)
+        self.sin = np.sin(theta)
+        self.amplitude = np.asarray(wind.mode_amplitude, dtype=float)
+        self.omega = np.asarray(wind.mode_frequency, dtype=float)
+        self.start = float(wind.start)
+        self.mean = float(wind.mean_speed) * np.asarray(wind.direction, dtype=float)
+        self.position = position
+        self.ref = position[:1]
+
+    @classmethod
+    def build(cls, wind: Any, position: np.ndarray) -> "_RestWindSampler | None":
+        if type(wind) is not WindTurbulent or getattr(wind, "front_speed", None) is not None:
+            return None
+        if position.shape[0] * int(wind.mode_count) > 5_000_000:
+            return None
+        try:
+            sampler = cls(wind, position)
+        except (AttributeError, TypeError, ValueError):
+            return None
+        t_check = float(wind.start) + float(wind.ramp) + 0.37
+        if wind.stop is not None and t_check >= float(wind.stop):
+            return None
+        exact = np.asarray(wind.velocity(t_check, position), dtype=float)
+        if not np.allclose(sampler(t_check), exact, rtol=1e-9, atol=1e-9 * (1.0 + wind.max_speed())):
+            return None
+        return sampler
+
+    def __call__(self, time: float) -> np.ndarray:
+        tau = float(time) - self.start
+        c = np.cos(self.omega * tau)[:, None] * self.amplitude
+        s = np.sin(self.omega * tau)[:, None] * self.amplitude
+        ungated = self.cos @ c + self.sin @ s
+        ungated += self.mean
+        ref = np.asarray(self.wind.velocity(time, self.ref), dtype=float)[0]
+        w0 = ungated[0]
+        norm = float(w0 @ w0)
+        if norm < 1e-12:  # no way to read the envelope here: evaluate the wind itself
+            return np.asarray(self.wind.velocity(time, self.position), dtype=float)
+        return ungated * (float(ref @ w0) / norm)
 
 
 register_integrator("modal", IntegratorModal)

@@ -115,3 +115,16 @@ def test_literal_reading_has_no_modal_model():
     literal = build_model(cantilever(segment_count=6), MAT, gravity=False, reading="literal")
     with pytest.raises(ValueError, match="symmetric"):
         IntegratorModal(literal)
+
+
+def test_rest_wind_sampler_equals_the_turbulent_wind():
+    from sway.modal import _RestWindSampler
+    from sway.wind import WindTurbulent
+
+    wind = WindTurbulent(mean_speed=6.0, intensity=0.3, length_scale=5.0, seed=3, start=0.2, ramp=0.5, stop=2.0)
+    x = np.random.default_rng(1).uniform(-2.0, 2.0, size=(50, 3))
+    sampler = _RestWindSampler.build(wind, x)
+    assert sampler is not None
+    for t in (0.0, 0.3, 0.7, 1.9, 2.2, 2.6):  # before, during the ramps, steady, after the stop
+        np.testing.assert_allclose(sampler(t), wind.velocity(t, x), rtol=1e-10, atol=1e-10)
+    assert _RestWindSampler.build(WIND, x) is None  # other winds use their own velocity()
