@@ -140,7 +140,10 @@ def make_placement(placement: Any = None):
         bad = [k for k in placement if k not in valid]
         if bad:
             raise ConfigError(f"unknown placement option {bad[0]!r}; valid: {', '.join(valid)}", source="placement")
-        return NodePlacement(**placement)
+        try:
+            return NodePlacement(**placement)
+        except (TypeError, ValueError) as exc:  # a bad value in a config table: a usage error
+            raise ConfigError(str(exc), source="placement") from None
     raise TypeError(f"placement must be a NodePlacement, a dict or None, got {type(placement).__name__}")
 
 
@@ -155,7 +158,10 @@ def make_material(material: Any = None) -> Material:
         bad = [k for k in material if k not in valid]
         if bad:
             raise ConfigError(f"unknown material option {bad[0]!r}; valid: {', '.join(valid)}", source="material")
-        return Material(**material)
+        try:
+            return Material(**material)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(str(exc), source="material") from None
     raise TypeError(f"material must be a Material, a dict or None, got {type(material).__name__}")
 
 
@@ -241,7 +247,10 @@ def make_wind(kind: str = "turbulent", options: dict | None = None, *, seed: int
     if bad:
         hint = ", ".join(k.replace("_", "-") for k in valid if k != "rng") or "none"
         raise ConfigError(f"wind {kind!r} takes no option {bad[0].replace('_', '-')!r} (valid: {hint})", source="wind")
-    return wind_from_name(kind, **opts)
+    try:
+        return wind_from_name(kind, **opts)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc), source="wind") from None
 
 
 def simulate_tree(

@@ -279,3 +279,18 @@ def test_saved_config_keeps_a_rules_path_relative_to_itself(tmp_path, capsys, mo
                  "--save-config", "configs/s.toml", "-o", "s.usda", "-q"]) == EXIT_OK
     assert tomllib.loads((tmp_path / "configs" / "s.toml").read_text())["tree"] == "../sapling.rules"
     assert main(["bake", "-c", "configs/s.toml", "-o", "t.usda", "-q"]) == EXIT_OK, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("table, text, word", [
+    ("wind", 'kind = "turbulent"\nintensity = -0.5\n', "intensity"),
+    ("material", "density = 0.0\n", "density"),
+    ("placement", "node-budget = 0\n", "node_budget"),
+])
+def test_bad_values_in_tables_are_usage_errors(tmp_path, capsys, table, text, word):
+    cfg = write(tmp_path, f"duration = 0.25\n[{table}]\n{text}")
+    code = main(["bake", str(__import__("pathlib").Path(__file__).resolve().parents[2] / "samples" / "sapling.rules"),
+                 "--config", str(cfg), "-o", str(tmp_path / "t.usda")])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE, err
+    assert err.count("\n") == 1 and f"{table}:" in err and word in err
+    assert not (tmp_path / "t.usda").exists()
