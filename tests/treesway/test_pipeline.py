@@ -190,3 +190,13 @@ def test_treesway_bake_with_no_arguments(tmp_path):
     data = stage.GetRootLayer().customLayerData
     assert data["treeswaySettings"]["tree"] == DEFAULT_PRESET
     assert math.isclose(data["treeswaySettings"]["wind"]["speed"], 7.0)
+
+
+def test_package_level_names_are_the_pipeline_functions():
+    import treesway
+    import treesway.pipeline as pipeline
+
+    assert treesway.bake is pipeline.bake and treesway.grow_tree is pipeline.grow_tree
+    assert treesway.simulate_tree is pipeline.simulate_tree
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        treesway.nope  # noqa: B018
