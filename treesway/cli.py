@@ -124,6 +124,16 @@ def _key_value(text: str) -> tuple[str, object]:
     return key.replace("-", "_"), parsed
 
 
+def _unit_metavar(text: str) -> str:
+    """The unit in a help text's brackets as a metavar: ``"... [m/s] ..."`` -> ``"M/S"``; else ``"X"``."""
+    import re
+
+    m = re.search(r"\[([^\]]+)\]", text)
+    if not m or m.group(1) in ("unitless",):
+        return "X"
+    return m.group(1).upper()
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("general")
     g.add_argument("--quiet", "-q", action="store_true", default=_S, help="print nothing but errors (no progress bar)")
@@ -166,7 +176,8 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     g.add_argument("--wind", default=_S, metavar="KIND",
                    help="wind: turbulent (default, 7 m/s), gust, sine or calm")
     for flag, (_, typ, text) in _WIND_FLAGS.items():
-        g.add_argument(flag, dest=f"wind.{_WIND_FLAGS[flag][0]}", type=typ, default=_S, metavar="X", help=text)
+        g.add_argument(flag, dest=f"wind.{_WIND_FLAGS[flag][0]}", type=typ, default=_S, metavar=_unit_metavar(text),
+                       help=text)
     g.add_argument("--reading", default=_S, metavar="NAME",
                    help="node-model reading: balanced (default, conservative) or literal (the paper's; unstable)")
     g.add_argument("--integrator", default=_S, metavar="NAME",
@@ -189,7 +200,7 @@ def _add_simulate(p: argparse.ArgumentParser) -> None:
     defaults = Material()
     for name, (_, text) in section_fields(Material).items():
         m.add_argument(_material_flag(name), dest=f"material.{name}", type=_number(name, nonnegative=True),
-                       default=_S, metavar="X", help=f"{text.rstrip('.')} (default {getattr(defaults, name):g})")
+                       default=_S, metavar=_unit_metavar(text), help=f"{text.rstrip('.')} (default {getattr(defaults, name):g})")
 
 
 def _add_export(p: argparse.ArgumentParser) -> None:
