@@ -406,6 +406,8 @@ def _cmd_grow(ns, say) -> int:
     from treesway.pipeline import grow_tree_report
 
     s = _settings(ns, _GROW_KEYS)
+    if Path(ns.output).suffix.lower() != ".json":
+        raise UsageError(f"--output must end in .json (a node tree file), got {ns.output!r}")
     g = grow_tree_report(s.tree, placement=s.placement or None, steps=s.steps, seed=s.seed)
     g.tree.save(ns.output)
     say(_grow_line(g))
@@ -418,6 +420,8 @@ def _cmd_simulate(ns, say) -> int:
     from treesway.pipeline import simulate_tree
 
     s = _settings(ns, _SIM_KEYS)
+    if Path(ns.output).suffix.lower() != ".npz":
+        raise UsageError(f"--output must end in .npz (a motion file), got {ns.output!r}")
     path = Path(ns.tree)
     if not path.is_file():
         raise FileNotFoundError(f"node tree file not found: {str(path)!r} (write one with 'treesway grow')")

@@ -179,6 +179,14 @@ def test_simulate_writes_a_motion(tmp_path, capsys, grown):
     assert "7 frames" in out
 
 
+def test_output_suffixes_of_grow_and_simulate(tmp_path, capsys, grown):
+    code, _, err = run(capsys, "grow", *SMALL, "-o", str(tmp_path / "t.txt"))
+    assert code == EXIT_USAGE and ".json" in one_line_error(err, command="grow")
+    code, _, err = run(capsys, "simulate", str(grown), *SHORT, "-o", str(tmp_path / "m.json"))
+    assert code == EXIT_USAGE and ".npz" in one_line_error(err, command="simulate")
+    assert not (tmp_path / "t.txt").exists() and not (tmp_path / "m.json").exists()
+
+
 def test_simulate_negative_duration(capsys, grown):
     code, _, err = run(capsys, "simulate", str(grown), "--duration", "-1")
     assert code == EXIT_USAGE
