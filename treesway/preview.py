@@ -31,6 +31,7 @@ _MAX_GIF_FRAMES = 120
 _MAX_TIP_SCALE = 1000.0  # beyond this a magnified path shows round-off, not sway
 _MAX_EXAGGERATION = 20.0  # the side views magnify a small sway at most this much (and say so)
 _LEAF = "#6f9e3c"
+_RADIUS_CAP = 0.02  # branch radii are drawn at most this fraction of the tree's height
 _MAX_TIP_PATHS = 80  # tip paths drawn in the top view (evenly chosen); more only clutter it
 
 
@@ -125,14 +126,21 @@ def sway_direction(motion: Motion) -> np.ndarray:
     return np.array([h[0], h[1], 0.0])
 
 
+def _radius_cap(tree: NodeTree) -> float:
+    """Largest radius drawn [m]: a few percent of the tree's height (ABOP-scale rules can have trunks
+    wider than the tree is tall; real trees stay far below the cap)."""
+    height = float(np.ptp(tree.skeleton.point_position[:, 2])) or float(np.ptp(tree.skeleton.point_position))
+    return _RADIUS_CAP * max(height, 1e-9)
+
+
 def _segments(tree: NodeTree, point_position: np.ndarray, coords) -> tuple[np.ndarray, np.ndarray]:
-    """2D line segments of the skeleton and their radii, thickest first."""
+    """2D line segments of the skeleton and their (capped) radii, thickest first."""
     sk = tree.skeleton
     child = np.arange(1, sk.point_count)
     par = sk.point_parent[child]
     a = coords(point_position[par])
     b = coords(point_position[child])
-    radius = 0.5 * (sk.point_radius[par] + sk.point_radius[child])
+    radius = np.minimum(0.5 * (sk.point_radius[par] + sk.point_radius[child]), _radius_cap(tree))
     order = np.argsort(-radius, kind="stable")
     return np.stack([a, b], axis=1)[order], radius[order]
 
@@ -288,7 +296,7 @@ def render_preview(
     ]
     all_h = np.concatenate([side(p)[:, 0] for p in [rest_pts, *moment_pts]])
     all_z = np.concatenate([side(p)[:, 1] for p in [rest_pts, *moment_pts]])
-    r_max = float(tree.skeleton.point_radius.max())
+    r_max = min(float(tree.skeleton.point_radius.max()), _radius_cap(tree))
     h_lo, h_hi = all_h.min() - r_max, all_h.max() + r_max
     z_lo, z_hi = min(0.0, all_z.min()), all_z.max() + r_max
     width = h_hi - h_lo
@@ -412,6 +420,8 @@ def render_preview(
     title = _figure_title(motion, max_tip)
     if exaggerate != 1:
         title += f"  ·  side views: sway ×{exaggerate:g}"
+    if tree.skeleton.point_radius.max() > _radius_cap(tree):
+        title += f"  ·  widths drawn at most {2 * _radius_cap(tree):.2g} m"
     fig.text(left / fig_w, 1.0 - 0.12 / fig_h, title, ha="left", va="top", fontsize=10, color="#222222")
 
     for coll, rad in collections:
@@ -480,7 +490,7 @@ def render_gif(
         exaggerate = _auto_exaggeration(float(np.ptp(tree.skeleton.point_position[:, 2])), max_tip)
     pts = [skeleton_point_position(tree, rest + exaggerate * disp[f]) for f in frames]
     all2 = np.concatenate([side(p) for p in [tree.skeleton.point_position, *pts]])
-    r_max = float(tree.skeleton.point_radius.max())
+    r_max = min(float(tree.skeleton.point_radius.max()), _radius_cap(tree))
     h_lo, h_hi = all2[:, 0].min() - r_max, all2[:, 0].max() + r_max
     z_hi = all2[:, 1].max() + r_max
     z_lo = min(0.0, all2[:, 1].min())

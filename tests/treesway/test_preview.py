@@ -127,3 +127,17 @@ def test_single_frame_motion_draws(tmp_path):
     report = render_preview(m, tmp_path / "one.png")
     assert report.max_tip_displacement == 0.0
     assert (tmp_path / "one.png").stat().st_size > 1000
+
+
+def test_absurdly_thick_branches_are_drawn_capped_and_the_picture_says_so(tmp_path):
+    from treesway.preview import _radius_cap, _segments
+
+    pos = [[0, 0, 0], [0, 0, 1.0], [0.5, 0, 1.5]]
+    sk = TreeSkeleton(point_position=pos, point_parent=[-1, 0, 1], point_radius=[2.0, 1.5, 1.0],
+                      point_branch=[0, 0, 0], point_order=[0, 0, 0])
+    tree = node_tree_every_point(sk)
+    _, radius = _segments(tree, tree.skeleton.point_position, lambda p: p[:, :2])
+    assert radius.max() == pytest.approx(_radius_cap(tree)) and _radius_cap(tree) == pytest.approx(0.02 * 1.5)
+    m = Motion(node_tree=tree, frame_time=[0.0, 0.1], frame_position=[tree.node_position] * 2, frame_rate=10.0)
+    render_preview(m, tmp_path / "thick.png")  # draws, with the cap noted in its title
+    assert (tmp_path / "thick.png").stat().st_size > 1000
