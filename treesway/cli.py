@@ -525,7 +525,8 @@ def _cmd_presets(ns, say) -> int:
     names = preset_names()
     width = max((len(n) for n in names), default=0)
     for name in names:
-        print(f"{name:<{width}}  {preset_description(name)}")
+        mark = "  (the default of 'treesway bake')" if name == DEFAULT_PRESET else ""
+        print(f"{name:<{width}}  {preset_description(name)}{mark}")
     return EXIT_OK
 
 
