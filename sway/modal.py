@@ -179,6 +179,24 @@ def _eigen_count(a: scipy.sparse.csc_matrix, order: np.ndarray, lam: float) -> i
     return int(np.count_nonzero(lu.U.diagonal() < 0))
 
 
+def _shift_invert(a: scipy.sparse.csc_matrix, order: np.ndarray, sigma: float) -> scipy.sparse.linalg.LinearOperator:
+    """``(a - sigma I)^-1`` factored in the tree's leaves-first order (almost no fill-in).
+
+    SuperLU's default column ordering does not see the tree; the natural leaves-first order
+    eliminates it with next to no fill, so each Lanczos solve is several times cheaper.
+    """
+    n = a.shape[0]
+    shifted = (a - sigma * scipy.sparse.identity(n, format="csc"))[order][:, order].tocsc()
+    lu = scipy.sparse.linalg.splu(shifted, permc_spec="NATURAL", options={"SymmetricMode": True})
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        out = np.empty_like(b, dtype=float)
+        out[order] = lu.solve(np.asarray(b, dtype=float)[order])
+        return out
+
+    return scipy.sparse.linalg.LinearOperator((n, n), matvec=solve, dtype=float)
+
+
 def _sliced_eigs(
     a: scipy.sparse.csc_matrix, free: np.ndarray, max_frequency: float | None, count: int | None,
     *, slice_size: int = 60,
@@ -246,7 +264,8 @@ def _sliced_eigs(
         if k <= 0:
             continue
         sigma = 0.5 * (lo + hi)
-        w, v = scipy.sparse.linalg.eigsh(a, k=min(k, ndof - 2), sigma=sigma, which="LM")
+        w, v = scipy.sparse.linalg.eigsh(a, k=min(k, ndof - 2), sigma=sigma, which="LM",
+                                         OPinv=_shift_invert(a, order, sigma))
         inside = (w >= lo * (1 - 1e-12)) & (w < hi)
         values.append(w[inside])
         vectors.append(v[:, inside])
