@@ -387,6 +387,9 @@ class IntegratorModal:
         self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the drag at both ends
         self._ff = np.empty((2, 3 * n))
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # last output and its (q, q')
+        # Checking and keeping the last output costs a few array passes: worth it only when the
+        # projection it saves (k x 3N multiply-adds) is large.
+        self._reuse = modes.mode_count * 3 * n > 50_000
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
@@ -485,7 +488,7 @@ class IntegratorModal:
         v = state_in.velocity
         n = self._rest.shape[0]
         last = self._last
-        if last is not None and np.array_equal(x, last[0]) and np.array_equal(v, last[1]):
+        if last is not None and self._reuse and np.array_equal(x, last[0]) and np.array_equal(v, last[1]):
             qq = last[2]  # the state is our own last output: its modal coordinates are known
         else:
             uv = self._uv
@@ -509,6 +512,8 @@ class IntegratorModal:
         np.add(self._rest, out[0].reshape(n, 3), out=state_out.position)
         state_out.velocity[...] = out[1].reshape(n, 3)
         state_out.time = t1
+        if not self._reuse:
+            return
         if last is None:
             last = self._last = (np.empty((n, 3)), np.empty((n, 3)), np.empty((q.size, 2)))
         np.copyto(last[0], state_out.position)
