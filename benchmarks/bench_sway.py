@@ -174,6 +174,7 @@ def breakdown(args, wind) -> None:
         "model.internal_force": lambda: model.internal_force(x),
         "model.drag_force": lambda: model.drag_force(x, v, wv),
         "model.damping_force": lambda: model.damping_force(v),
+        "model.velocity_force (reused links)": lambda: model.velocity_force(x, v, wv, reuse_links=True),
         "wind.velocity (gust)": lambda: wind.velocity(0.0, x),
         "model.stiffness_matrix": lambda: model.stiffness_matrix(x),
         "implicit: assemble + splu": lambda: (integ._lu.clear(), integ._factor(1.0 / 24.0)),
@@ -186,7 +187,7 @@ def breakdown(args, wind) -> None:
         t0 = time.perf_counter()
         for _ in range(reps):
             fn()
-        print(f"    {label:<30} {(time.perf_counter() - t0) / reps * 1e3:9.2f}")
+        print(f"    {label:<36} {(time.perf_counter() - t0) / reps * 1e3:9.2f}")
 
     if args.profile:
         integ = IntegratorSymplecticEuler(model)

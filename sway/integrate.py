@@ -149,8 +149,9 @@ class Integrator:
         mass = np.asarray(model.node_mass, dtype=np.float64)
         if mass.shape != (n,) or np.any(mass[~fixed] <= 0) or not np.all(np.isfinite(mass)):
             raise ValueError("model.node_mass must be finite and > 0 on every moving node")
-        self._free = (~fixed).astype(np.float64)[:, None]  # (N, 1): 1 moving, 0 fixed
-        self._inv_mass = np.where(fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))[:, None]  # (N, 1)
+        # full (N, 3) arrays, not (N, 1): numpy broadcasting over a length-3 inner axis is ~5x slower
+        self._free = np.repeat((~fixed).astype(np.float64)[:, None], 3, axis=1)  # 1 moving, 0 fixed
+        self._inv_mass = np.repeat(np.where(fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))[:, None], 3, axis=1)
         self._mass3 = np.repeat(mass, 3)
         self._omega_max: float | None = None
         self._has_damping = hasattr(model, "damping_force")
@@ -163,8 +164,13 @@ class Integrator:
 
     # -- forces ----------------------------------------------------------------------------------
 
-    def _velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray) -> np.ndarray:
-        """Damping + drag [N], (N, 3)."""
+    def _velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray, *,
+                        reuse_links: bool = False) -> np.ndarray:
+        """Damping + drag [N], (N, 3). ``reuse_links``: the model's last force evaluation was at
+        ``position`` (a SwayModel then skips recomputing the segment tangents)."""
+        fused = getattr(self.model, "velocity_force", None)
+        if fused is not None:
+            return fused(position, velocity, wind_velocity, reuse_links=reuse_links)
         f = self.model.drag_force(position, velocity, wind_velocity)
         if self._has_damping:
             f = f + self.model.damping_force(velocity)
@@ -175,7 +181,9 @@ class Integrator:
     def _force(self, time: float, position: np.ndarray, velocity: np.ndarray, wind: Wind) -> np.ndarray:
         """Total force [N], (N, 3), with the wind sampled at (time, position)."""
         w = wind.velocity(time, position)
-        return self.model.internal_force(position) + self._velocity_force(position, velocity, w)
+        f = self.model.internal_force(position)
+        f += self._velocity_force(position, velocity, w, reuse_links=True)
+        return f
 
     # -- interface -------------------------------------------------------------------------------
 
@@ -269,22 +277,27 @@ class IntegratorVerlet(Integrator):
     def __init__(self, model: Any, *, safety: float = 0.8) -> None:
         super().__init__(model, safety=safety)
         self._cache: tuple | None = None  # (time, position copy, wind, internal force, wind velocity)
+        self._serial: int | None = None  # model.link_serial right after our last internal_force
 
     def reset(self, state: Any) -> None:
         self._cache = None
+        self._serial = None
 
     def _start_forces(self, t: float, x0: np.ndarray, wind: Wind) -> tuple[np.ndarray, np.ndarray]:
         c = self._cache
         if c is not None and abs(c[0] - t) <= 1e-9 * (1.0 + abs(t)) and c[2] is wind and np.array_equal(c[1], x0):
             return c[3], c[4]
-        return self.model.internal_force(x0), wind.velocity(t, x0)
+        f = self.model.internal_force(x0)
+        self._serial = getattr(self.model, "link_serial", None)
+        return f, wind.velocity(t, x0)
 
     def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
         h = self._check_step(state_in, state_out, dt)
         t0 = float(state_in.time)
         x0, v0 = state_in.position, state_in.velocity
         f_int0, w0 = self._start_forces(t0, x0, wind)
-        a0 = (f_int0 + self._velocity_force(x0, v0, w0)) * self._inv_mass
+        reuse = self._serial is not None and getattr(self.model, "link_serial", None) == self._serial
+        a0 = (f_int0 + self._velocity_force(x0, v0, w0, reuse_links=reuse)) * self._inv_mass
         v_pred = (v0 + h * a0) * self._free
         v_half = (v0 + (0.5 * h) * a0) * self._free
         x1 = x0 + h * v_half
@@ -293,8 +306,9 @@ class IntegratorVerlet(Integrator):
             v_pred = 2.0 * v_half - v0 * self._free  # v0 + h a0 along the constrained path
         t1 = t0 + h
         f_int1 = self.model.internal_force(x1)
+        self._serial = getattr(self.model, "link_serial", None)  # the model's links are at x1 now
         w1 = wind.velocity(t1, x1)
-        a1 = (f_int1 + self._velocity_force(x1, v_pred, w1)) * self._inv_mass
+        a1 = (f_int1 + self._velocity_force(x1, v_pred, w1, reuse_links=True)) * self._inv_mass
         np.multiply(a1, 0.5 * h, out=a1)
         np.add(v_half, a1, out=state_out.velocity)
         state_out.velocity *= self._free

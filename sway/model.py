@@ -183,6 +183,85 @@ def _pair_coefficients(au, ac0, aa0, ua0, uc0, la, lb, alpha, k1, k2, literal):
     return fa, fb
 
 
+def _balanced_coefficients_into(au, ac0, aa0, ua0, uc0, la, lb, alpha, two_alpha, k1, k2, coef, scratch) -> None:
+    """The balanced branch of ``_pair_coefficients`` (real input), written in place into ``coef``
+    (2, 4, P) with the (12, P) ``scratch`` rows: no temporaries (the hot loop of every explicit step).
+
+    The same algebra, simplified with ``s1 (1 + a.a0) = a.c0 + alpha``: ``a . grad_a f1 = m1 (a.u) +
+    t1 (alpha - s1)`` with ``m1 = 2 alpha - s1``, and ``2 - f1 = 2 - u.c0 - 2 alpha (a.u) + s1 (a.u +
+    u.a0)`` (likewise for direction 2).
+    """
+    q1, s1, q2, s2, k1lb, k2la, t1, t2, m1, m2, e1, e2 = scratch
+    x = coef[0, 0]  # free until A_a is written (last)
+    np.add(aa0, 1.0, out=q1)
+    np.reciprocal(q1, out=q1)
+    np.add(ac0, alpha, out=s1)
+    s1 *= q1
+    np.add(uc0, 1.0, out=q2)
+    np.reciprocal(q2, out=q2)
+    np.add(ua0, alpha, out=s2)
+    s2 *= q2
+    np.multiply(k1, lb, out=k1lb)
+    np.multiply(k2, la, out=k2la)
+    # e1 = 2 - f1, t1 = (a.u + u.a0) q1
+    np.multiply(two_alpha, au, out=x)
+    np.add(au, ua0, out=t1)
+    np.multiply(s1, t1, out=e1)
+    e1 -= uc0
+    e1 -= x
+    e1 += 2.0
+    t1 *= q1
+    np.add(au, ac0, out=t2)
+    np.multiply(s2, t2, out=e2)
+    e2 -= aa0
+    e2 -= x
+    e2 += 2.0
+    t2 *= q2
+    np.subtract(two_alpha, s1, out=m1)
+    np.subtract(two_alpha, s2, out=m2)
+    # g1 = k1 lb^2 / la, g2 = k2 la^2 / lb (into q1, q2: no longer needed)
+    g1, g2 = q1, q2
+    np.multiply(k1lb, lb, out=g1)
+    g1 /= la
+    np.multiply(k2la, la, out=g2)
+    g2 /= lb
+    a_a, a_u, a_a0, a_c0 = coef[0]
+    b_a, b_u, b_a0, b_c0 = coef[1]
+    # h1 = m1 au + t1 (alpha - s1) -> b_a0 as scratch, then A_a = -(k2la e2 + g1 h1)
+    h = b_a0
+    np.subtract(alpha, s1, out=h)
+    h *= t1
+    h += m1 * au
+    h *= g1
+    np.multiply(k2la, e2, out=a_a)
+    a_a += h
+    np.negative(a_a, out=a_a)
+    # h2 = m2 au + t2 (alpha - s2); B_u = -(k1lb e1 + g2 h2)
+    np.subtract(alpha, s2, out=h)
+    h *= t2
+    h += m2 * au
+    h *= g2
+    np.multiply(k1lb, e1, out=b_u)
+    b_u += h
+    np.negative(b_u, out=b_u)
+    np.multiply(k2la, m2, out=a_u)
+    a_u += g1 * m1
+    np.multiply(k1lb, m1, out=b_a)
+    b_a += g2 * m2
+    np.multiply(g1, s1, out=a_a0)
+    a_a0 *= t1
+    a_a0 += k2la
+    np.multiply(k2la, s2, out=a_c0)
+    a_c0 += g1 * t1
+    np.negative(a_c0, out=a_c0)
+    np.multiply(k1lb, s1, out=b_a0)
+    b_a0 += g2 * t2
+    np.negative(b_a0, out=b_a0)
+    np.multiply(g2, s2, out=b_c0)
+    b_c0 *= t2
+    b_c0 += k1lb
+
+
 def pair_forces(d_a, d_b, a0, c0, alpha, k1, k2, literal: bool):
     """Forces on ``a`` and ``b`` of each neighbour pair from the relative positions (vectorised).
 
@@ -328,6 +407,13 @@ class SwayModel:
         free = np.flatnonzero(~self.node_fixed)
         return (3 * free[:, None] + np.arange(3)[None, :]).reshape(-1)
 
+    @property
+    def link_serial(self) -> int:
+        """A counter bumped whenever the work buffers' segment vectors are recomputed (every force
+        evaluation): a caller that noted it right after ``internal_force(x)`` may pass
+        ``reuse_links=True`` to :meth:`velocity_force` at ``x`` while it is unchanged."""
+        return int(self._work.get("link_serial", 0))
+
     def rest_state(self) -> SwayState:
         """The grown shape at rest, time 0."""
         return SwayState(0.0, self.rest_position.copy(), np.zeros_like(self.rest_position))
@@ -356,26 +442,28 @@ class SwayModel:
         pair = self.pair_node
         ia = direction_index(pair[:, 1], pair[:, 0]).astype(np.int64)
         ib = direction_index(pair[:, 1], pair[:, 2]).astype(np.int64)
-        # scatter matrix: columns [F_a of pairs | F_b of pairs | F of segments on child]
+        # scatter matrix: columns [F_a of pairs | F_b of pairs | (balanced: F_a + F_b of pairs, to k
+        # with -1: three entries per pair instead of four) | F of segments on child]
         rows, cols, vals = [], [], []
         pa = np.arange(p)
         rows += [pair[:, 0], pair[:, 2]]
         cols += [pa, p + pa]
         vals += [np.ones(p), np.ones(p)]
+        blocks = 2 if literal else 3
         if not literal:
-            rows += [pair[:, 1], pair[:, 1]]
-            cols += [pa, p + pa]
-            vals += [-np.ones(p), -np.ones(p)]
+            rows += [pair[:, 1]]
+            cols += [2 * p + pa]
+            vals += [-np.ones(p)]
         seg = np.arange(n - 1)
         rows += [seg + 1, parent[1:]]
-        cols += [2 * p + seg, 2 * p + seg]
+        cols += [blocks * p + seg, blocks * p + seg]
         vals += [np.ones(n - 1), -np.ones(n - 1)]
         rows = np.concatenate(rows)
         cols = np.concatenate(cols)
         vals = np.concatenate(vals)
         keep = rows < n
         keep[keep] &= ~self.node_fixed[rows[keep]]
-        scatter = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, 2 * p + n - 1))
+        scatter = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, blocks * p + n - 1))
         scatter.sum_duplicates()
         w = self._work
         w["scatter"] = scatter
@@ -384,9 +472,9 @@ class SwayModel:
         block = sp.block_diag([scatter] * 3, format="csr")
         node_major = (np.arange(3)[None, :] * n + np.arange(n)[:, None]).reshape(-1)
         w["scatter3"] = block[node_major].tocsr()
-        rows_ext = n + v
-        w["lc3"] = np.concatenate([link_child + c * rows_ext for c in range(3)])
-        w["lp3"] = np.concatenate([link_parent + c * rows_ext for c in range(3)])
+        # node-major (N + V, 3) extended positions: flat index 3 node + c (no transposed copy)
+        w["lc3"] = np.concatenate([3 * link_child + c for c in range(3)])
+        w["lp3"] = np.concatenate([3 * link_parent + c for c in range(3)])
         w["iab3"] = np.concatenate([ia + c * 2 * s for c in range(3)] + [ib + c * 2 * s for c in range(3)])
         w["link_child"] = link_child
         w["link_parent"] = link_parent
@@ -397,13 +485,16 @@ class SwayModel:
         w["a0"] = np.ascontiguousarray(self.pair_rest_a.T)
         w["c0"] = np.ascontiguousarray(self.pair_rest_b.T)
         w["alpha"] = _dot(w["a0"], w["c0"])
+        w["two_alpha"] = 2.0 * w["alpha"]
+        w["pair_scratch"] = np.empty((12, p))
         w["k1"] = np.ascontiguousarray(self.pair_stiffness[:, 0])
         w["k2"] = np.ascontiguousarray(self.pair_stiffness[:, 1])
         w["seg_k"] = np.ascontiguousarray(self.segment_stiffness[1:])
         w["seg_l0"] = np.ascontiguousarray(self.segment_rest_length[1:])
-        ext = np.empty((3, n + v))
-        ext[:, n:] = self.virtual_position.T
+        ext = np.empty((n + v, 3))
+        ext[n:] = self.virtual_position
         w["ext"] = ext
+        w["lc_buf"] = np.empty(3 * s)
         w["link"] = np.empty((3, s))
         w["unit"] = np.empty((3, 2 * s))
         w["length"] = np.empty(s)
@@ -413,7 +504,8 @@ class SwayModel:
         w["basis"] = basis
         w["coef"] = np.empty((2, 4, p))
         w["gram"] = np.empty((2, 4, p))
-        w["col"] = np.empty((3, 2 * p + n - 1))
+        w["col"] = np.empty((3, blocks * p + n - 1))
+        w["pair_blocks"] = blocks
         # (2, 3, P) view of the pair columns: [r, c] -> col[c, r P : (r + 1) P]
         w["col_pairs"] = w["col"][:, : 2 * p].reshape(3, 2, p).transpose(1, 0, 2)
         w["tmp"] = np.empty(max(p, n - 1))
@@ -425,17 +517,30 @@ class SwayModel:
         w["drag_parent"] = np.ascontiguousarray(parent[1:], dtype=np.int64)
         w["drag_gather"] = sp.csr_matrix((np.ones(n - 1), (parent[1:], np.arange(n - 1))), shape=(n, n - 1))
         w["drag_scale"] = np.where(self.node_fixed, 0.0, 0.5 * self.material.air_density)
+        w["drag_parent3"] = np.concatenate([3 * parent[1:] + c for c in range(3)]).astype(np.int64)
+        w["damp_free"] = np.repeat(np.where(self.node_fixed, 0.0, self.node_damping)[:, None], 3, axis=1)
+        w["speed2"] = np.empty(n)
+        w["dcoef"] = np.empty(n)
+        w["dtu"] = np.empty(max(n - 1, 0))
+        w["dc2"] = np.empty(max(n - 1, 0))
+        w["drel_parent"] = np.empty((3, max(n - 1, 0)))
 
     def _link_units(self, position: np.ndarray) -> None:
         """Fill the work buffers: link vectors, lengths and the +/- unit table (few numpy calls: the
         per-component index arrays are concatenated so that one ``take`` gathers all three)."""
         w = self._work
         n = self.node_count
+        w["link_serial"] = w.get("link_serial", 0) + 1
         ext, link, unit, length = w["ext"], w["link"], w["unit"], w["length"]
-        ext[:, :n] = position.T
+        ext[:n] = position
         flat = ext.reshape(-1)
-        np.subtract(flat.take(w["lc3"]), flat.take(w["lp3"]), out=link.reshape(-1))
-        np.einsum("cs,cs->s", link, link, out=length)
+        buf = w["lc_buf"]
+        flat.take(w["lp3"], out=buf)
+        flat.take(w["lc3"], out=link.reshape(-1))
+        link.reshape(-1).__isub__(buf)
+        np.multiply(link[0], link[0], out=length)
+        length += link[1] * link[1]
+        length += link[2] * link[2]
         np.sqrt(length, out=length)
         s = length.shape[0]
         np.divide(link, length, out=unit[:, :s])
@@ -463,19 +568,26 @@ class SwayModel:
         lb = length.take(w["lb_index"])
         gram = w["gram"]  # (2, 4, P): dots of a and u with a, u, a0, c0 (one einsum)
         np.einsum("icp,jcp->ijp", basis[:2], basis, out=gram)
-        fa, fb = _pair_coefficients(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb, w["alpha"],
-                                    w["k1"], w["k2"], self.reading is ModelReading.LITERAL)
         coef = w["coef"]  # (2, 4, P)
-        coef[0] = fa
-        coef[1] = fb
+        if self.reading is ModelReading.LITERAL:
+            fa, fb = _pair_coefficients(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb,
+                                        w["alpha"], w["k1"], w["k2"], True)
+            coef[0] = fa
+            coef[1] = fb
+        else:
+            _balanced_coefficients_into(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb,
+                                        w["alpha"], w["two_alpha"], w["k1"], w["k2"], coef, w["pair_scratch"])
         # F_a, F_b = coefficients . basis, written straight into the scatter columns
         np.einsum("rjp,jcp->rcp", coef, basis, out=w["col_pairs"])
+        blocks = w["pair_blocks"]
+        if blocks == 3:  # the pivot's reaction -(F_a + F_b), scattered with -1
+            np.add(col[:, :p], col[:, p:2 * p], out=col[:, 2 * p:3 * p])
         # segments: F_child = -K_dis (l - l0) unit
         s_real = n - 1
         tmp = w["tmp"][:s_real]
         np.subtract(w["seg_l0"], length[:s_real], out=tmp)
         tmp *= w["seg_k"]
-        np.multiply(tmp, unit[:, :s_real], out=col[:, 2 * p:])
+        np.multiply(tmp, unit[:, :s_real], out=col[:, blocks * p:])
         force = (w["scatter3"] @ col.reshape(-1)).reshape(n, 3)
         if out is None:
             return force
@@ -513,34 +625,70 @@ class SwayModel:
         position = self._check_position(position)
         velocity = self._check_position(velocity, "velocity")
         wind_velocity = self._check_position(wind_velocity, "wind_velocity")
+        self._link_units(position)
+        return self._velocity_force(velocity, wind_velocity, None, damping=False)
+
+    def velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray, *,
+                       out: np.ndarray | None = None, reuse_links: bool = False) -> np.ndarray:
+        """Drag + air damping, ``drag_force(x, v, w) + damping_force(v)`` [N], (N, 3), in one pass.
+
+        Args:
+            position, velocity, wind_velocity: as for :meth:`drag_force`, each (N, 3).
+            out: optional (N, 3) float64 array for the result (must not alias the inputs).
+            reuse_links: take the segment tangents from the last :meth:`internal_force` /
+                :meth:`elastic_force` call of this model instead of recomputing them; only valid
+                when that call was at this very ``position`` (the explicit integrators do this).
+        """
+        velocity = self._check_position(velocity, "velocity")
+        wind_velocity = self._check_position(wind_velocity, "wind_velocity")
+        if not reuse_links:
+            self._link_units(self._check_position(position))
+        return self._velocity_force(velocity, wind_velocity, out, damping=True)
+
+    def _velocity_force(self, velocity: np.ndarray, wind_velocity: np.ndarray, out: np.ndarray | None, *,
+                        damping: bool) -> np.ndarray:
+        """Drag (+ damping) from the link units already in the work buffers (see drag_force)."""
         w = self._work
-        rel = wind_velocity - velocity
-        rx, ry, rz = rel[:, 0], rel[:, 1], rel[:, 2]
-        speed2 = rx * rx + ry * ry + rz * rz
-        coef = np.sqrt(speed2)
+        n = self.node_count
+        rel = np.subtract(wind_velocity, velocity, out=out)
+        rx, ry, rz = rel[:, 0], rel[:, 1], rel[:, 2]  # strided views (a transposed copy costs more)
+        speed2, coef = w["speed2"], w["dcoef"]
+        np.multiply(rx, rx, out=speed2)
+        speed2 += ry * ry
+        speed2 += rz * rz
+        np.sqrt(speed2, out=coef)
         coef *= w["drag_iso"]
-        par = w["drag_parent"]
-        px, py, pz = position[:, 0], position[:, 1], position[:, 2]
-        dx = px[1:] - px.take(par)
-        dy = py[1:] - py.take(par)
-        dz = pz[1:] - pz.take(par)
-        inv_dd = 1.0 / (dx * dx + dy * dy + dz * dz)
-        # child end: its own relative flow
-        tu = dx * rx[1:] + dy * ry[1:] + dz * rz[1:]
-        cross2 = speed2[1:] - tu * tu * inv_dd
-        np.maximum(cross2, 0.0, out=cross2)
-        np.sqrt(cross2, out=cross2)
-        cross2 *= w["drag_half"]
-        coef[1:] += cross2
-        # parent end: the parent's relative flow
-        tu = dx * rx.take(par) + dy * ry.take(par) + dz * rz.take(par)
-        cross2 = speed2.take(par) - tu * tu * inv_dd
-        np.maximum(cross2, 0.0, out=cross2)
-        np.sqrt(cross2, out=cross2)
-        cross2 *= w["drag_half"]
-        coef += w["drag_gather"] @ cross2
+        if n > 1:
+            unit = w["unit"]
+            tx, ty, tz = unit[0, :n - 1], unit[1, :n - 1], unit[2, :n - 1]  # segment tangents
+            tu, c2 = w["dtu"], w["dc2"]
+            # child end: its own relative flow; |u| |sin theta| = sqrt(|u|^2 - (t.u)^2)
+            np.multiply(tx, rx[1:], out=tu)
+            tu += ty * ry[1:]
+            tu += tz * rz[1:]
+            np.multiply(tu, tu, out=tu)
+            np.subtract(speed2[1:], tu, out=c2)
+            np.maximum(c2, 0.0, out=c2)
+            np.sqrt(c2, out=c2)
+            c2 *= w["drag_half"]
+            coef[1:] += c2
+            # parent end: the parent's relative flow
+            rp = w["drel_parent"]
+            rel.reshape(-1).take(w["drag_parent3"], out=rp.reshape(-1))
+            np.multiply(tx, rp[0], out=tu)
+            tu += ty * rp[1]
+            tu += tz * rp[2]
+            np.multiply(tu, tu, out=tu)
+            speed2.take(w["drag_parent"], out=c2)
+            c2 -= tu
+            np.maximum(c2, 0.0, out=c2)
+            np.sqrt(c2, out=c2)
+            c2 *= w["drag_half"]
+            coef += w["drag_gather"] @ c2
         coef *= w["drag_scale"]  # 0.5 rho_air, 0 on fixed nodes
-        rel *= coef[:, None]
+        rel *= np.repeat(coef, 3).reshape(n, 3)  # (a (N, 1) broadcast is slower)
+        if damping:
+            rel -= w["damp_free"] * velocity
         return rel
 
     def damping_force(self, velocity: np.ndarray) -> np.ndarray:
