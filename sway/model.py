@@ -486,6 +486,8 @@ class SwayModel:
         w["c0"] = np.ascontiguousarray(self.pair_rest_b.T)
         w["alpha"] = _dot(w["a0"], w["c0"])
         w["two_alpha"] = 2.0 * w["alpha"]
+        w["la"] = np.empty(p)
+        w["lb"] = np.empty(p)
         w["pair_scratch"] = np.empty((12, p))
         w["k1"] = np.ascontiguousarray(self.pair_stiffness[:, 0])
         w["k2"] = np.ascontiguousarray(self.pair_stiffness[:, 1])
@@ -503,7 +505,7 @@ class SwayModel:
         basis[3] = w["c0"]
         w["basis"] = basis
         w["coef"] = np.empty((2, 4, p))
-        w["gram"] = np.empty((2, 4, p))
+        w["gram"] = np.empty((5, p))  # a.u, a.a0, a.c0 | u.a0, u.c0
         w["col"] = np.empty((3, blocks * p + n - 1))
         w["pair_blocks"] = blocks
         # (2, 3, P) view of the pair columns: [r, c] -> col[c, r P : (r + 1) P]
@@ -564,18 +566,20 @@ class SwayModel:
         unit, length, col = w["unit"], w["length"], w["col"]
         basis = w["basis"]  # (4, 3, P): a, u, a0, c0
         unit.reshape(-1).take(w["iab3"], out=basis[:2].reshape(-1))  # a and u in one gather
-        la = length.take(w["la_index"])
-        lb = length.take(w["lb_index"])
-        gram = w["gram"]  # (2, 4, P): dots of a and u with a, u, a0, c0 (one einsum)
-        np.einsum("icp,jcp->ijp", basis[:2], basis, out=gram)
+        la = length.take(w["la_index"], out=w["la"])
+        lb = length.take(w["lb_index"], out=w["lb"])
+        gram = w["gram"]  # (5, P): the five dot products the coefficients need (two einsums)
+        np.einsum("cp,jcp->jp", basis[0], basis[1:], out=gram[:3])
+        np.einsum("cp,jcp->jp", basis[1], basis[2:], out=gram[3:])
+        au, aa0, ac0, ua0, uc0 = gram
         coef = w["coef"]  # (2, 4, P)
         if self.reading is ModelReading.LITERAL:
-            fa, fb = _pair_coefficients(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb,
+            fa, fb = _pair_coefficients(au, ac0, aa0, ua0, uc0, la, lb,
                                         w["alpha"], w["k1"], w["k2"], True)
             coef[0] = fa
             coef[1] = fb
         else:
-            _balanced_coefficients_into(gram[0, 1], gram[0, 3], gram[0, 2], gram[1, 2], gram[1, 3], la, lb,
+            _balanced_coefficients_into(au, ac0, aa0, ua0, uc0, la, lb,
                                         w["alpha"], w["two_alpha"], w["k1"], w["k2"], coef, w["pair_scratch"])
         # F_a, F_b = coefficients . basis, written straight into the scatter columns
         np.einsum("rjp,jcp->rcp", coef, basis, out=w["col_pairs"])
