@@ -780,18 +780,23 @@ class SwayModel:
         n = self.node_count
         v = self.virtual_position.shape[0]
         pair = self.pair_node
-        # pair entries, ordered (pair, force role a/b/k, force comp, x role a/b/k, x comp)
+        # pair entries, indexed (pair, force role a/b/k, force comp, x role a/b/k, x comp)
         node = pair[:, [0, 2, 1]]  # roles a, b, k
         comp = np.arange(3)
         rows = (3 * node[:, :, None, None, None] + comp[None, None, :, None, None])
         cols = (3 * node[:, None, None, :, None] + comp[None, None, None, None, :])
         rows, cols = np.broadcast_arrays(rows, cols)
+        # entry order of the values stiffness_matrix builds: (role, comp, role, comp, pair), pair last
+        rows = np.moveaxis(rows, 0, -1)
+        cols = np.moveaxis(cols, 0, -1)
         seg_c = np.arange(1, n)
         seg_p = self.node_tree.node_parent[1:]
         snode = np.stack([seg_c, seg_p], axis=1)
         srows = 3 * snode[:, :, None, None, None] + comp[None, None, :, None, None]
         scols = 3 * snode[:, None, None, :, None] + comp[None, None, None, None, :]
         srows, scols = np.broadcast_arrays(srows, scols)
+        srows = np.moveaxis(srows, 0, -1)
+        scols = np.moveaxis(scols, 0, -1)
         rows = np.concatenate([rows.reshape(-1), srows.reshape(-1)])
         cols = np.concatenate([cols.reshape(-1), scols.reshape(-1)])
         fixed_dof = np.concatenate([np.repeat(self.node_fixed, 3), np.ones(3 * v, bool)])
@@ -799,7 +804,11 @@ class SwayModel:
         key = rows[keep] * (3 * n) + cols[keep]
         uniq, inverse = np.unique(key, return_inverse=True)
         indptr = np.searchsorted(uniq // (3 * n), np.arange(3 * n + 1))
-        pattern = (keep, inverse, uniq.size, indptr, (uniq % (3 * n)).astype(np.int64))
+        # every entry's bin in the CSR data; entries on fixed dofs go to a spare last bin
+        bins = np.full(keep.size, uniq.size, dtype=np.int64)
+        bins[keep] = inverse.reshape(-1)
+        split = 81 * pair.shape[0]
+        pattern = (bins[:split], bins[split:], uniq.size, indptr, (uniq % (3 * n)).astype(np.int64))
         w["k_pattern"] = pattern
         return pattern
 
@@ -825,23 +834,26 @@ class SwayModel:
         n = self.node_count
         d_a, d_b, ext = self._pair_relative(position)
         h = 1e-30
-        # jac[fr][xr]: d F_fr / d d_xr, shape (3 force comp, 3 x comp, P), for fr, xr in (a, b)
-        jac = np.empty((2, 3, 2, 3, self.pair_count))
-        for xr, base in enumerate((d_a, d_b)):
+        # full[fr, fc, xr, xc, p]: d F_fr,fc / d x_xr,xc of pair p, roles (a, b, k); first filled with
+        # the derivatives with respect to d_a = p_a - p_k and d_b = p_b - p_k (xr = a, b)
+        full = np.empty((3, 3, 3, 3, self.pair_count))
+        for xr in range(2):
             for cx in range(3):
                 da = d_a.astype(complex)
                 db = d_b.astype(complex)
                 (da, db)[xr][cx] += 1j * h
                 f_a, f_b = pair_forces(da, db, w["a0"], w["c0"], w["alpha"], w["k1"], w["k2"], literal)
-                jac[0, :, xr, cx] = f_a.imag / h
-                jac[1, :, xr, cx] = f_b.imag / h
+                np.divide(f_a.imag, h, out=full[0, :, xr, cx])
+                np.divide(f_b.imag, h, out=full[1, :, xr, cx])
         # roles a, b, k: dF/dx_k = -(dF/dd_a + dF/dd_b); F_k = -(F_a + F_b) (balanced only)
-        full = np.zeros((3, 3, 3, 3, self.pair_count))
-        full[:2, :, :2] = jac
-        full[:2, :, 2] = -(jac[:, :, 0] + jac[:, :, 1])
-        if not literal:
-            full[2] = -(full[0] + full[1])
-        vals = -np.moveaxis(full, -1, 0).reshape(-1)
+        np.add(full[:2, :, 0], full[:2, :, 1], out=full[:2, :, 2])
+        np.negative(full[:2, :, 2], out=full[:2, :, 2])
+        if literal:
+            full[2] = 0.0
+        else:
+            np.add(full[0], full[1], out=full[2])
+            np.negative(full[2], out=full[2])
+        vals = full.reshape(-1)  # pattern order (role, comp, role, comp, pair); sign applied below
         # segments: K_e = k u u^T + k (1 - l0/l)(I - u u^T); blocks (c,c)=K_e, (c,p)=-K_e, ...
         d = ext[:, 1:n] - ext[:, self.node_tree.node_parent[1:]]
         length = np.sqrt(_dot(d, d))
@@ -851,9 +863,11 @@ class SwayModel:
         ke = (ks - kt)[None, None, :] * unit[:, None, :] * unit[None, :, :] + kt[None, None, :] * np.eye(3)[:, :, None]
         sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
         seg = sign[:, None, :, None, None] * ke[None, :, None, :, :]  # (2, 3, 2, 3, S)
-        svals = np.moveaxis(seg, -1, 0).reshape(-1)
-        keep, inverse, nnz, indptr, indices = self._stiffness_pattern()
-        data = np.bincount(inverse, weights=np.concatenate([vals, svals])[keep], minlength=nnz)
+        pair_bin, seg_bin, nnz, indptr, indices = self._stiffness_pattern()
+        data = np.bincount(pair_bin, weights=vals, minlength=nnz + 1)
+        np.negative(data, out=data)  # K = -dF/dx
+        data += np.bincount(seg_bin, weights=seg.reshape(-1), minlength=nnz + 1)
+        data = data[:nnz]
         return sp.csr_matrix((data, indices, indptr), shape=(3 * n, 3 * n))
 
     def max_eigenvalue_estimate(self, *, iterations: int = 60, rng: np.random.Generator | int | None = 0) -> float:
