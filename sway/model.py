@@ -49,11 +49,14 @@ so a rotated rest tree feels no force; rotating a built tree away from its clamp
 
 Calibration (Euler-Bernoulli): segment ``s`` has ``EI_s = E pi (r_p^4 + r_n^4)/8`` and
 ``EA_s = E pi (r_p^2 + r_n^2)/2``. At node ``k`` every neighbour link ``a`` is a rotational spring
-``s_a = 2 EI_a / l_a`` (its half segment) to the rigid joint; eliminating the joint's rotation
-(star-mesh transform) gives the pair stiffness ``k_ab = s_a s_b / sum_n s_n`` [N m/rad]; for a rod
-this is ``EI / l_mean``, and at the clamp (virtual neighbour with ``s = inf``) ``2 EI / l_1``. The two
-directed triples of a pair share it: ``K_ab->b = k_ab / (2 l_b^2)`` [N/m], so that a small bend
-``theta`` stores ``k_ab theta^2 / 2``. Distance: ``K_dis = EA / l`` (``PHYSICAL``) or capped at
+``s_a = 2 EI_a / l_a`` (its half segment). The balanced reading keeps parent-anchored pairs only:
+one ``(parent, k, child)`` pair per child, the parent (or clamp) link aligning and the child pulled,
+with the two half-segment springs in series, ``k = s_p s_c / (s_p + s_c)`` [N m/rad] (``EI / l_mean``
+on a rod, ``2 EI / l_1`` at the clamp where ``s_p = inf``), all on that directed triple:
+``K = k / l_c^2`` [N/m], so a small bend ``theta`` stores ``k theta^2 / 2`` (why siblings and
+child-aligned triples are left out: see ``_build_topology`` and docs/node-model.md). The literal
+reading and ``direction_stiffness=`` keep pairs between all neighbours (star-mesh
+``k_ab = s_a s_b / sum_n s_n``), shared by both directed triples ``K = k_ab / (2 l_b^2)``. Distance: ``K_dis = EA / l`` (``PHYSICAL``) or capped at
 ``axial_softening * 16 EI / l^3`` (``SOFTENED``, about the stiffest bending mode of that segment, so an
 explicit step is set by bending). Masses are lumped: half of each segment's ``rho A l`` to each end,
 plus riders (``rho V``) and leaves (``leaf_mass_per_area * area``). Air damping ``K_air = 2 zeta
@@ -914,9 +917,26 @@ def _pair_stiffness(link_spring: list[float]) -> dict[tuple[int, int], float]:
     return out
 
 
+def _parent_pair_stiffness(s_parent: float, s_child: float) -> float:
+    """Parent-anchored pair stiffness [N m/rad]: the two half-segment springs in series,
+    ``s_p s_c / (s_p + s_c)`` (``s_c`` at the clamp, ``s_p = inf``); ``EI / l_mean`` on a rod."""
+    if math.isinf(s_parent):
+        return s_child
+    return s_parent * s_child / (s_parent + s_child)
+
+
 def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_softening: float,
-                    direction_stiffness: float | None):
-    """Neighbour lists, virtual clamp neighbours, pair stiffnesses and segment data."""
+                    direction_stiffness: float | None, parent_anchored: bool = True):
+    """Neighbour lists, virtual clamp neighbours, pair stiffnesses and segment data.
+
+    ``parent_anchored`` (balanced reading): only (parent, k, child) pairs, the parent link aligning.
+    A triple whose aligning link is a child (or a sibling) estimates the joint's rotation by the
+    minimal rotation of a link that cannot sense rotation about its own axis: a rigid rotation of
+    the joint about that axis (e.g. the trunk bending about the line of a lateral branch) then
+    strains the pair, with a stiffness ~ EI / l that grows without bound as nodes get closer (the
+    model stiffened with node count: broadleaf f1 +41 % over the FE beam at 2 000 nodes). False:
+    the star-mesh pairs between all neighbours, both directed triples (the literal reading).
+    """
     n = tree.node_count
     parent = tree.node_parent
     pos = tree.node_position
@@ -961,6 +981,12 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
             springs.append(2.0 * seg_ei[c] / seg_len[c])
         if len(nbrs) < 2:
             continue
+        if parent_anchored and (parent[k] >= 0 or k in virtual_index):
+            # one pair per child, anchored on the parent link (or clamp), which aligns; the child is
+            # pulled. Siblings get no pair of their own (see _parent_pair_stiffness).
+            for ib in range(1, len(nbrs)):
+                pairs_out.append((nbrs[0], k, nbrs[ib], _parent_pair_stiffness(springs[0], springs[ib])))
+            continue
         for (ia, ib), kab in _pair_stiffness(springs).items():
             pairs_out.append((nbrs[ia], k, nbrs[ib], kab))
     pair_node = np.array([x[:3] for x in pairs_out], dtype=np.int64).reshape(-1, 3)
@@ -970,7 +996,11 @@ def _build_topology(tree: NodeTree, material: Material, axial: AxialMode, axial_
     ext_pos = np.vstack([pos, virtual_position])
     la = np.linalg.norm(ext_pos[pair_node[:, 0]] - ext_pos[pair_node[:, 1]], axis=1)
     lb = np.linalg.norm(ext_pos[pair_node[:, 2]] - ext_pos[pair_node[:, 1]], axis=1)
-    if direction_stiffness is None:
+    if direction_stiffness is None and parent_anchored:
+        # the whole k_ab on the one directed triple "parent aligns, child pulled": K l_b^2 theta^2 / 2
+        # with K = k_ab / l_b^2; the reverse triple (child aligns) gets 0
+        pair_stiffness = np.stack([pair_k / lb ** 2, np.zeros_like(pair_k)], axis=1)
+    elif direction_stiffness is None:
         # k_ab theta^2 / 2 shared by the two directed triples: K l^2 theta^2 / 2 each half
         pair_stiffness = np.stack([pair_k / (2.0 * lb ** 2), pair_k / (2.0 * la ** 2)], axis=1)
     else:
@@ -1109,7 +1139,8 @@ def build_model(
 
     n = node_tree.node_count
     pair_node, pair_stiffness, seg_k, virtual_position, virtual_node = _build_topology(
-        node_tree, material, axial, float(axial_softening), direction_stiffness)
+        node_tree, material, axial, float(axial_softening), direction_stiffness,
+        parent_anchored=reading is ModelReading.BALANCED and direction_stiffness is None)
     mass, drag_area, cda = _lumped(node_tree, material)
     g_vec = np.array([0.0, 0.0, -material.gravity]) if gravity else np.zeros(3)
     x0 = node_tree.node_position.copy()

@@ -119,7 +119,9 @@ class ModelLoop:
                 for j in nbrs:
                     if j == i:
                         continue
-                    kdir = self.stiffness[(i, k, j)]
+                    kdir = self.stiffness.get((i, k, j), 0.0)
+                    if kdir == 0.0:
+                        continue  # no directed triple (parent-anchored pairs: a child never aligns)
                     c0 = self.rest_unit[(k, j)]
                     d_j = _sub(cur[j], cur[k])
                     u, l_j = _unit(d_j)

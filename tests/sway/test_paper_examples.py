@@ -84,8 +84,9 @@ def test_tree_branches_respond_at_different_times_when_the_wind_runs():
         onset[label] = motion.frame_time[first]
     # uniform wind: nearly together. Not exactly: the cross-flow drag gives branches that point
     # along the wind (a and b, ~60 degrees off the vertical in x) about half their broadside load,
-    # so they reach 10 % of their peak a few frames apart (measured spread 0.125 s at 24 fps)
-    assert np.ptp(onset["uniform"]) <= 0.15
+    # so they reach 10 % of their peak a few frames apart (measured spread 0.167 s at 24 fps with the
+    # parent-anchored bending pairs)
+    assert np.ptp(onset["uniform"]) <= 0.2
     assert np.ptp(onset["running"]) >= 3.0 * np.ptp(onset["uniform"])
     # branch b reaches upstream (x = -1.1 m), branch a downstream (x = +1.3 m)
     assert onset["running"][1] - onset["running"][2] >= 0.25
