@@ -477,18 +477,7 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
                     else:
                         append(new(module, (op[1], tuple([f(env) for f in op[2]]))))
                 if len(out) > max_modules:
-                    p = g.alternatives[0]
-                    raise GrowthLimitError(
-                        f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
-                        f"over the limit max_modules={max_modules} (last rule applied: line {p.line}); "
-                        f"lower the derivation length or raise max_modules",
-                        step=step,
-                        module_count=len(out),
-                        limit=max_modules,
-                        source=ls.source,
-                        line=p.line,
-                        column=p.column,
-                    )
+                    raise _runaway(ls, g.alternatives[0], step, len(out), max_modules)
                 continue
             groups = get(sym)
             if groups is None:
@@ -511,17 +500,7 @@ def _rewrite_step(ls: LSystem, table: _Table, word, *, step: int, max_modules: i
                 _emit(p, env, out)
                 applied = g
                 if len(out) > max_modules:
-                    raise GrowthLimitError(
-                        f"runaway growth: at derivation step {step} the word reached {len(out)} modules, "
-                        f"over the limit max_modules={max_modules} (last rule applied: line {p.line}); "
-                        f"lower the derivation length or raise max_modules",
-                        step=step,
-                        module_count=len(out),
-                        limit=max_modules,
-                        source=ls.source,
-                        line=p.line,
-                        column=p.column,
-                    )
+                    raise _runaway(ls, p, step, len(out), max_modules)
                 break
             else:
                 append(m)
@@ -595,6 +574,21 @@ def _apply_cut(word) -> list:
             k += 1
     return out
 
+
+
+def _runaway(ls: "LSystem", p: "Production", step: int, count: int, limit: int) -> "GrowthLimitError":
+    """The error for a word that outgrew ``max_modules`` while rule ``p`` was being applied."""
+    return GrowthLimitError(
+        f"runaway growth: at derivation step {step} the word reached {count} modules, "
+        f"over the limit max_modules={limit} (last rule applied: line {p.line}); "
+        f"lower the derivation length or raise max_modules",
+        step=step,
+        module_count=count,
+        limit=limit,
+        source=ls.source,
+        line=p.line,
+        column=p.column,
+    )
 
 def derive(
     lsystem: LSystem,
