@@ -820,43 +820,46 @@ def simulate(
     done = 1
     started = _time.perf_counter()
     step_wind = wind
-    for f in range(1, frame_total):
-        if wind_sampling == "frame":
-            step_wind = _WindFrameSampled(wind, t_start + (f - 1) / frame_rate, t_start + f / frame_rate,
-                                          state_a.position)
-        for s in range(substeps):
-            integ.step(state_a, state_b, step_wind, h)
-            state_a, state_b = state_b, state_a
-            v = state_a.velocity
-            vmax = max(float(v.max()), -float(v.min()))
-            if not vmax <= speed_limit:  # also catches NaN
-                speed = np.linalg.norm(v, axis=1)
-                bad = ~np.isfinite(speed)
-                node = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(speed))
-                what = (f"its velocity is not finite" if bad.any()
-                        else f"it moves at {speed[node]:.3g} m/s (speed limit {speed_limit:.3g} m/s)")
-                failure = (float(state_a.time), f, node, what)
+    # a diverging run overflows before the checks below catch it: those are reported in the status,
+    # not as numpy warnings
+    with np.errstate(over="ignore", invalid="ignore"):
+        for f in range(1, frame_total):
+            if wind_sampling == "frame":
+                step_wind = _WindFrameSampled(wind, t_start + (f - 1) / frame_rate, t_start + f / frame_rate,
+                                              state_a.position)
+            for s in range(substeps):
+                integ.step(state_a, state_b, step_wind, h)
+                state_a, state_b = state_b, state_a
+                v = state_a.velocity
+                vmax = max(float(v.max()), -float(v.min()))
+                if not vmax <= speed_limit:  # also catches NaN
+                    speed = np.linalg.norm(v, axis=1)
+                    bad = ~np.isfinite(speed)
+                    node = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(speed))
+                    what = (f"its velocity is not finite" if bad.any()
+                            else f"it moves at {speed[node]:.3g} m/s (speed limit {speed_limit:.3g} m/s)")
+                    failure = (float(state_a.time), f, node, what)
+                    break
+            if failure is not None:
                 break
-        if failure is not None:
-            break
-        state_a.time = t_start + f / frame_rate  # keep frame times exact
-        x = state_a.position
-        if not np.all(np.isfinite(x)):
-            node = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
-            failure = (float(state_a.time), f, node, "its position is not finite")
-            break
-        stretch = float(model.max_stretch(x)) if hasattr(model, "max_stretch") else float(_segment_stretch(model, x).max())
-        if not stretch <= stretch_limit:
-            seg = _segment_stretch(model, x)
-            node = int(np.argmax(seg))
-            failure = (float(state_a.time), f, node,
-                       f"the segment ending at it is stretched by {100 * seg[node]:.3g} % (limit {100 * stretch_limit:.3g} %)")
-            break
-        max_stretch = max(max_stretch, stretch)
-        frames[f] = x
-        done = f + 1
-        if progress is not None:
-            progress(done, frame_total)
+            state_a.time = t_start + f / frame_rate  # keep frame times exact
+            x = state_a.position
+            if not np.all(np.isfinite(x)):
+                node = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+                failure = (float(state_a.time), f, node, "its position is not finite")
+                break
+            stretch = float(model.max_stretch(x)) if hasattr(model, "max_stretch") else float(_segment_stretch(model, x).max())
+            if not stretch <= stretch_limit:
+                seg = _segment_stretch(model, x)
+                node = int(np.argmax(seg))
+                failure = (float(state_a.time), f, node,
+                           f"the segment ending at it is stretched by {100 * seg[node]:.3g} % (limit {100 * stretch_limit:.3g} %)")
+                break
+            max_stretch = max(max_stretch, stretch)
+            frames[f] = x
+            done = f + 1
+            if progress is not None:
+                progress(done, frame_total)
     settings["wall_time"] = _time.perf_counter() - started
 
     frame_time = t_start + np.arange(done) / frame_rate
