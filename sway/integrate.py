@@ -683,6 +683,28 @@ def _segment_stretch(model: Any, position: np.ndarray) -> np.ndarray:
     return out
 
 
+def _stretch_function(model: Any) -> Callable[[np.ndarray], float]:
+    """The per-frame stretch check ``x -> max |l - l0| / l0``: ``model.max_stretch`` itself, except
+    for a :class:`sway.model.SwayModel`, whose formula is evaluated here with its constant parts
+    (parent index, grown segment lengths) taken once per run instead of once per frame."""
+    from sway.model import SwayModel  # sway.model does not import this module: no cycle
+
+    method = getattr(type(model), "max_stretch", None)
+    if method is None:
+        return lambda x: float(_segment_stretch(model, x).max())
+    if method is not SwayModel.max_stretch:
+        return lambda x: float(model.max_stretch(x))
+    parent = np.ascontiguousarray(model.node_tree.node_parent[1:], dtype=np.int64)
+    l0 = np.array(model.node_tree.segment_length[1:], dtype=np.float64)
+
+    def stretch(x: np.ndarray) -> float:
+        d = x[1:] - x.take(parent, axis=0)
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
+        return float(np.max(np.abs(length - l0) / l0)) if l0.size else 0.0
+
+    return stretch
+
+
 def simulate(
     model: Any,
     wind: Wind,
@@ -813,6 +835,7 @@ def simulate(
         integ.reset(state_a)
     frames = np.empty((frame_total, n, 3))
     frames[0] = pos0
+    stretch_of = _stretch_function(model)
     max_stretch = float(model.max_stretch(pos0)) if hasattr(model, "max_stretch") else 0.0
     if progress is not None:
         progress(1, frame_total)
@@ -848,7 +871,7 @@ def simulate(
                 node = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
                 failure = (float(state_a.time), f, node, "its position is not finite")
                 break
-            stretch = float(model.max_stretch(x)) if hasattr(model, "max_stretch") else float(_segment_stretch(model, x).max())
+            stretch = stretch_of(x)
             if not stretch <= stretch_limit:
                 seg = _segment_stretch(model, x)
                 node = int(np.argmax(seg))

@@ -50,7 +50,8 @@ import scipy.sparse.linalg
 
 from sway.beam import ModalOscillators
 from sway.integrate import register_integrator
-from sway.wind import WindTurbulent
+from sway.model import _drag_parts
+from sway.wind import WindCalm, WindTurbulent
 
 __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
 
@@ -384,12 +385,24 @@ class IntegratorModal:
         self._wind_cache: tuple[Any, float, np.ndarray] | None = None
         self._sampler: tuple[Any, Any] | None = None
         self._step_cache: dict[float, tuple] = {}
-        self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the drag at both ends
-        self._ff = np.empty((2, 3 * n))
+        self._uv = np.empty((2, 3 * n))  # work buffers: [u, v] and the generalised loads
+        self._gen = np.empty((modes.mode_count, 2))
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # last output and its (q, q')
         # Checking and keeping the last output costs a few array passes: worth it only when the
-        # projection it saves (k x 3N multiply-adds) is large.
+        # projection it saves (k x 3N multiply-adds) is large. Large products also go as separate
+        # matrix-vector products (one pass over phi each): OpenBLAS is several times slower on a
+        # two-column product of this shape than on two single ones.
         self._reuse = modes.mode_count * 3 * n > 50_000
+        self._recon = np.empty((2, 3 * n))
+        self._drag = _NodeDrag(model)
+        # Small models: the whole linear part of a step (projection, oscillator update, load
+        # projection, reconstruction) is one dense (6N, 12N + 1) map of [u, v, f0, f1, 1] (or
+        # (6N, 9N + 1) of [u, v, f, 1] in still air): a single product instead of a dozen calls.
+        self._composed = 72 * n * n <= 150_000
+        self._y = np.zeros(12 * n + 1)
+        self._y_calm = np.zeros(9 * n + 1)
+        self._y[-1] = 1.0
+        self._y_calm[-1] = 1.0
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
@@ -436,7 +449,7 @@ class IntegratorModal:
         self._wind_cache = None
         self._last = None
 
-    def _wind_at_rest(self, wind: Any, time: float) -> np.ndarray:
+    def _wind_at_rest(self, wind: Any, time: float, step: float | None = None) -> np.ndarray:
         if self._sampler is None or self._sampler[0] is not wind:
             self._sampler = (wind, _RestWindSampler.build(wind, self._rest))
         hit = self._wind_cache
@@ -445,7 +458,7 @@ class IntegratorModal:
         if hit is not None and hit[0] is wind and abs(hit[1] - time) <= 1e-9 * max(1.0, abs(time)):
             return hit[2]
         fast = self._sampler[1]
-        w = fast(time) if fast is not None else np.asarray(wind.velocity(time, self._rest), dtype=float)
+        w = fast(time, step) if fast is not None else np.asarray(wind.velocity(time, self._rest), dtype=float)
         self._wind_cache = (wind, time, w)
         return w
 
@@ -473,6 +486,55 @@ class IntegratorModal:
             self._step_cache[dt] = hit
         return hit
 
+    def _composed_map(self, dt: float, calm: bool) -> np.ndarray:
+        """``[u', v']`` after a step of ``dt`` as one matrix on ``[u, v, f0, f1, 1]`` (``[u, v, f, 1]``
+        when ``calm``: equal loads at both ends), cached per step size."""
+        key = (dt, calm)
+        hit = self._step_cache.get(key)
+        if hit is not None:
+            return hit
+        a, b0, b1 = self._osc.propagator(dt)
+        phi, phi_m, load = self._phi, self._phi_m, self._rest_load
+        rows = []
+        for r in (0, 1):  # q', then q'' rows of the oscillator update
+            blocks = [a[:, r, 0, None] * phi_m, a[:, r, 1, None] * phi_m]
+            if calm:
+                blocks.append((b0[:, r] + b1[:, r])[:, None] * phi)
+            else:
+                blocks += [b0[:, r, None] * phi, b1[:, r, None] * phi]
+            blocks.append(((b0[:, r] + b1[:, r]) * load)[:, None])
+            rows.append(phi.T @ np.hstack(blocks))
+        out = np.ascontiguousarray(np.vstack(rows))
+        if len(self._step_cache) > 8:
+            self._step_cache.clear()
+        self._step_cache[key] = out
+        return out
+
+    def _step_composed(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
+        """:meth:`step` for small models: one drag call and one dense product."""
+        t0 = float(state_in.time)
+        x = state_in.position
+        v = state_in.velocity
+        n = self._rest.shape[0]
+        m = 3 * n
+        if type(wind) is WindCalm:
+            y = self._y_calm
+            y[m:2 * m] = v.reshape(-1)
+            y[2 * m:3 * m] = self._drag(x, v, None).reshape(-1)
+            p = self._composed_map(dt, True)
+        else:
+            y = self._y
+            y[m:2 * m] = v.reshape(-1)
+            w0 = self._wind_at_rest(wind, t0, dt)
+            w1 = self._wind_at_rest(wind, t0 + dt, dt)
+            y[2 * m:4 * m] = self._drag(x, v, w0, w1).reshape(-1)
+            p = self._composed_map(dt, False)
+        np.subtract(x, self._rest, out=y[:m].reshape(n, 3))
+        z = p @ y
+        np.add(self._rest, z[:m].reshape(n, 3), out=state_out.position)
+        state_out.velocity[...] = z[m:].reshape(n, 3)
+        state_out.time = t0 + dt
+
     def step(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` (positions, velocities, time).
 
@@ -482,44 +544,140 @@ class IntegratorModal:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive finite step in seconds, got {dt!r}")
         dt = float(dt)
+        if self._composed:
+            self._step_composed(state_in, state_out, wind, dt)
+            return
         t0 = float(state_in.time)
         t1 = t0 + dt
         x = state_in.position
         v = state_in.velocity
         n = self._rest.shape[0]
+        phi = self._phi
+        k = self.modes.mode_count
         last = self._last
-        if last is not None and self._reuse and np.array_equal(x, last[0]) and np.array_equal(v, last[1]):
+        big = self._reuse
+        if last is not None and big and np.array_equal(x, last[0]) and np.array_equal(v, last[1]):
             qq = last[2]  # the state is our own last output: its modal coordinates are known
         else:
             uv = self._uv
             np.subtract(x, self._rest, out=uv[0].reshape(n, 3))
             uv[1] = v.reshape(-1)
             qq = self._phi_m @ uv.T  # (k, 2): projections of u and v
-        w0 = self._wind_at_rest(wind, t0)
-        w1 = self._wind_at_rest(wind, t1)
-        ff = self._ff
-        ff[0] = self.model.drag_force(x, v, w0).reshape(-1)
-        ff[1] = self.model.drag_force(x, v, w1).reshape(-1)
-        gen = self._phi @ ff.T + self._rest_load[:, None]  # (k, 2): generalised loads at both ends
+        gen = self._gen
+        if type(wind) is WindCalm:
+            # no wind: both ends of the step see the same load (one drag, one projection)
+            f = self._drag(x, v, None)
+            np.matmul(phi, f.reshape(-1), out=gen[:, 0])
+            gen[:, 0] += self._rest_load
+            gen[:, 1] = gen[:, 0]
+        else:
+            w0 = self._wind_at_rest(wind, t0, dt)
+            w1 = self._wind_at_rest(wind, t1, dt)
+            f = self._drag(x, v, w0, w1)  # (2, N, 3)
+            if big:
+                np.matmul(phi, f[0].reshape(-1), out=gen[:, 0])
+                np.matmul(phi, f[1].reshape(-1), out=gen[:, 1])
+            else:
+                np.matmul(phi, f.reshape(2, -1).T, out=gen)
+            gen += self._rest_load[:, None]
         dense, a, b0, b1 = self._coefficients(dt)
+        recon = self._recon
         if dense is not None:
             z = dense @ np.concatenate([qq[:, 0], qq[:, 1], gen[:, 0], gen[:, 1]])
-            k = self.modes.mode_count
             q, qd = z[:k], z[k:]
+            np.matmul(z.reshape(2, k), phi, out=recon)
         else:
             q, qd = self._osc.step(qq[:, 0], qq[:, 1], gen[:, 0], gen[:, 1], dt)
-        out = np.stack([q, qd]) @ self._phi  # (2, 3n)
-        np.add(self._rest, out[0].reshape(n, 3), out=state_out.position)
-        state_out.velocity[...] = out[1].reshape(n, 3)
+            np.matmul(q, phi, out=recon[0])
+            np.matmul(qd, phi, out=recon[1])
+        np.add(self._rest, recon[0].reshape(n, 3), out=state_out.position)
+        state_out.velocity[...] = recon[1].reshape(n, 3)
         state_out.time = t1
-        if not self._reuse:
+        if not big:
             return
         if last is None:
-            last = self._last = (np.empty((n, 3)), np.empty((n, 3)), np.empty((q.size, 2)))
+            last = self._last = (np.empty((n, 3)), np.empty((n, 3)), np.empty((k, 2)))
         np.copyto(last[0], state_out.position)
         np.copyto(last[1], state_out.velocity)
         last[2][:, 0] = q
         last[2][:, 1] = qd
+
+
+class _NodeDrag:
+    """``model.drag_force`` for one or two winds at one state, without argument checks (hot path).
+
+    The same arithmetic as :meth:`sway.model.SwayModel.drag_force` (cross-flow area from the
+    current segment tangents, half of each segment's silhouette to each end node, isotropic rider
+    and leaf parts, zero on fixed nodes), computed once for the tangents and batched over the
+    winds; each segment's child-end and parent-end shares are gathered and scattered together.
+    Equal to the model to round-off (tests hold it to 1e-12).
+    """
+
+    def __init__(self, model: Any) -> None:
+        n = int(model.node_count)
+        self.n = n
+        half, iso = _drag_parts(model.node_tree, model.material)
+        self.half = half
+        self.iso = iso
+        self.scale = np.where(np.asarray(model.node_fixed, dtype=bool), 0.0, 0.5 * model.material.air_density)
+        parent = np.ascontiguousarray(np.asarray(model.node_tree.node_parent)[1:], dtype=np.int64)
+        self.parent = parent
+        seg = np.arange(n - 1)
+        # both ends of every segment: child end (node s + 1) first, then parent end
+        self.ends = np.concatenate([seg + 1, parent])
+        scatter = scipy.sparse.csr_matrix((np.ones(2 * (n - 1)), (self.ends, np.arange(2 * (n - 1)))),
+                                          shape=(n, 2 * (n - 1)))
+        small = n <= 64
+        self.scatter_dense = scatter.toarray().T.copy() if small else None  # (2 (N - 1), N)
+        self.scatter = scatter
+        diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
+        diff[seg, seg + 1] = 1.0
+        diff[seg, parent] -= 1.0
+        self.diff = diff if small else None
+        self.rel = np.empty((2, n, 3))
+        self.out = np.empty((2, n, 3))
+
+    def __call__(self, x: np.ndarray, v: np.ndarray, w0: np.ndarray | None, w1: np.ndarray | None = None) -> np.ndarray:
+        """Drag [N] at positions ``x`` and velocities ``v`` (N, 3) in wind ``w0`` (and ``w1``).
+
+        Returns (N, 3) for one wind (``w0`` None means still air), (2, N, 3) for two; the result
+        is a work buffer, valid until the next call.
+        """
+        if w1 is None:
+            rel = self.rel[:1]
+            if w0 is None:
+                np.negative(v, out=rel[0])
+            else:
+                np.subtract(w0, v, out=rel[0])
+        else:
+            rel = self.rel
+            np.subtract(w0, v, out=rel[0])
+            np.subtract(w1, v, out=rel[1])
+        speed2 = np.einsum("bnc,bnc->bn", rel, rel)
+        coef = np.sqrt(speed2)
+        coef *= self.iso
+        if self.n > 1:
+            link = self.diff @ x if self.diff is not None else x[1:] - x.take(self.parent, axis=0)
+            length = np.sqrt(np.einsum("ij,ij->i", link, link))
+            unit = link / length[:, None]
+            b = rel.shape[0]
+            m = unit.shape[0]
+            # |u| |sin theta| = sqrt(|u|^2 - (t.u)^2) at both ends of every segment
+            tu = np.einsum("bsnc,nc->bsn", rel.take(self.ends, axis=1).reshape(b, 2, m, 3), unit)
+            c2 = speed2.take(self.ends, axis=1).reshape(b, 2, m)
+            c2 -= tu * tu
+            np.maximum(c2, 0.0, out=c2)
+            np.sqrt(c2, out=c2)
+            c2 *= self.half
+            c2 = c2.reshape(b, 2 * m)
+            if self.scatter_dense is not None:
+                coef += c2 @ self.scatter_dense
+            else:
+                coef += (self.scatter @ c2.T).T
+        coef *= self.scale
+        out = self.out[: rel.shape[0]]
+        np.multiply(rel, coef[:, :, None], out=out)
+        return out[0] if w1 is None else out
 
 
 class _RestWindSampler:
@@ -545,6 +703,11 @@ class _RestWindSampler:
         self.mean = float(wind.mean_speed) * np.asarray(wind.direction, dtype=float)
         self.position = position
         self.ref = position[:1]
+        self.cos_sin = np.ascontiguousarray(np.concatenate([self.cos, self.sin], axis=1))  # (N, 2M)
+        # where the on/off envelope is exactly 1 (after the ramp up, before the stop)
+        self.steady_from = self.start + float(wind.ramp)
+        self.steady_to = math.inf if wind.stop is None else float(wind.stop)
+        self._chunk: tuple[float, float, np.ndarray] | None = None
 
     @classmethod
     def build(cls, wind: Any, position: np.ndarray) -> "_RestWindSampler | None":
@@ -559,23 +722,59 @@ class _RestWindSampler:
         t_check = float(wind.start) + float(wind.ramp) + 0.37
         if wind.stop is not None and t_check >= float(wind.stop):
             return None
-        exact = np.asarray(wind.velocity(t_check, position), dtype=float)
-        if not np.allclose(sampler(t_check), exact, rtol=1e-9, atol=1e-9 * (1.0 + wind.max_speed())):
-            return None
+        checks = [t_check] + ([float(wind.start) + 0.5 * float(wind.ramp)] if wind.ramp > 0 else [])
+        for t in checks:
+            exact = np.asarray(wind.velocity(t, position), dtype=float)
+            if not np.allclose(sampler(t), exact, rtol=1e-9, atol=1e-9 * (1.0 + wind.max_speed())):
+                return None
+        sampler._chunk = None
         return sampler
 
-    def __call__(self, time: float) -> np.ndarray:
-        tau = float(time) - self.start
-        c = np.cos(self.omega * tau)[:, None] * self.amplitude
-        s = np.sin(self.omega * tau)[:, None] * self.amplitude
-        ungated = self.cos @ c + self.sin @ s
-        ungated += self.mean
-        ref = np.asarray(self.wind.velocity(time, self.ref), dtype=float)[0]
-        w0 = ungated[0]
-        norm = float(w0 @ w0)
-        if norm < 1e-12:  # no way to read the envelope here: evaluate the wind itself
-            return np.asarray(self.wind.velocity(time, self.position), dtype=float)
-        return ungated * (float(ref @ w0) / norm)
+    #: samples computed together for a run of equal steps (one matrix product for all of them)
+    chunk = 16
+
+    def __call__(self, time: float, step: float | None = None) -> np.ndarray:
+        """The wind [m/s] at the points at ``time`` [s], (N, 3).
+
+        With ``step`` [s], the samples at ``time + i step`` for ``i < chunk`` are computed at once
+        (one (N, 2M) x (2M, 3 chunk) product instead of ``chunk`` small ones) and later calls at
+        those times are answered from them.
+        """
+        time = float(time)
+        hit = self._chunk
+        if hit is not None:
+            t_first, h, values = hit
+            i = int(round((time - t_first) / h))
+            if 0 <= i < values.shape[0] and abs(t_first + i * h - time) <= 1e-12 * max(1.0, abs(time)):
+                return values[i]
+        if step is None or not (step > 0 and math.isfinite(step)):
+            return self._sample(np.array([time]))[0]
+        values = self._sample(time + float(step) * np.arange(self.chunk))
+        self._chunk = (time, float(step), values)
+        return values[0]
+
+    def _sample(self, times: np.ndarray) -> np.ndarray:
+        """The wind at the points at each of ``times`` [s], (T, N, 3)."""
+        tau = times - self.start
+        ph = self.omega[:, None] * tau[None, :]  # (M, T)
+        coef = np.empty((2 * self.omega.size, times.size, 3))
+        m = self.omega.size
+        np.multiply(np.cos(ph)[:, :, None], self.amplitude[:, None, :], out=coef[:m])
+        np.multiply(np.sin(ph)[:, :, None], self.amplitude[:, None, :], out=coef[m:])
+        ungated = (self.cos_sin @ coef.reshape(2 * m, -1)).reshape(-1, times.size, 3)
+        out = np.ascontiguousarray(ungated.transpose(1, 0, 2))
+        out += self.mean
+        for j, t in enumerate(times):
+            if self.steady_from <= t <= self.steady_to:
+                continue  # the envelope is exactly 1 there
+            ref = np.asarray(self.wind.velocity(float(t), self.ref), dtype=float)[0]
+            w0 = out[j, 0]
+            norm = float(w0 @ w0)
+            if norm < 1e-12:  # no way to read the envelope here: evaluate the wind itself
+                out[j] = np.asarray(self.wind.velocity(float(t), self.position), dtype=float)
+            else:
+                out[j] *= float(ref @ w0) / norm
+        return out
 
 
 register_integrator("modal", IntegratorModal)

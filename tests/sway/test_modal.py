@@ -128,3 +128,65 @@ def test_rest_wind_sampler_equals_the_turbulent_wind():
     for t in (0.0, 0.3, 0.7, 1.9, 2.2, 2.6):  # before, during the ramps, steady, after the stop
         np.testing.assert_allclose(sampler(t), wind.velocity(t, x), rtol=1e-10, atol=1e-10)
     assert _RestWindSampler.build(WIND, x) is None  # other winds use their own velocity()
+    # runs of equal steps are sampled in chunks: the same values at every step, ramp and steady
+    chunked = _RestWindSampler.build(wind, x)
+    h = 1.0 / 24.0
+    for i in range(40):
+        t = 0.1 + i * h
+        np.testing.assert_allclose(chunked(t, h), wind.velocity(t, x), rtol=1e-10, atol=1e-10)
+    assert chunked._chunk is not None and chunked._chunk[2].shape == (chunked.chunk, 50, 3)
+
+
+def test_still_air_shortcut_equals_the_general_path(rod):
+    from sway.wind import WindCalm
+
+    integ = IntegratorModal(rod, frame_rate=24.0)
+    start = rod.rest_state()
+    start.velocity[1:] = 0.3  # moving nodes feel drag in still air
+    still = WindGust(speed=0.0, direction=(1.0, 0.0, 0.0))  # zero wind through the general path
+    a = simulate(rod, WindCalm(), integrator=integ, duration=0.5, start_state=start)
+    b = simulate(rod, still, integrator=integ, duration=0.5, start_state=start)
+    assert a.ok and b.ok
+    assert np.abs(a.displacement()).max() > 1e-3
+    np.testing.assert_allclose(a.frame_position, b.frame_position, rtol=0, atol=1e-13)
+
+
+
+def _t_tree_model():
+    """A 2 m trunk with a 1 m lateral at mid-height: one node has two children (the parent-end sums)."""
+    from growth.nodes import node_tree_every_point
+    from growth.skeleton import TreeSkeleton
+
+    pos = [np.array([0.0, 0.0, z]) for z in np.linspace(0.0, 2.0, 9)]
+    parent, radius, branch = list(range(-1, 8)), [0.05] * 9, [0] * 9
+    prev = 4
+    for i in range(1, 5):
+        pos.append(np.array([i / 4, 0.0, 1.0]))
+        parent.append(prev)
+        prev = len(pos) - 1
+        radius.append(0.02)
+        branch.append(1)
+    skeleton = TreeSkeleton(point_position=np.array(pos), point_parent=np.array(parent),
+                            point_radius=np.array(radius), point_branch=np.array(branch),
+                            point_order=np.array(branch))
+    return build_model(node_tree_every_point(skeleton), MAT)
+
+def test_fast_drag_equals_the_model_drag(rod):
+    from sway.modal import _NodeDrag
+
+    rng = np.random.default_rng(3)
+    for model in (rod, _t_tree_model(), build_model(cantilever(segment_count=1), MAT, gravity=False)):
+        drag = _NodeDrag(model)
+        n = model.node_count
+        x = model.rest_position + 0.02 * rng.standard_normal((n, 3))
+        v = rng.standard_normal((n, 3))
+        w0 = 5.0 * rng.standard_normal((n, 3))
+        w1 = 5.0 * rng.standard_normal((n, 3))
+        both = drag(x, v, w0, w1).copy()
+        for w, got in ((w0, both[0]), (w1, both[1])):
+            ref = model.drag_force(x, v, w)
+            assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+            assert np.abs(drag(x, v, w) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+        still = model.drag_force(x, v, np.zeros((n, 3)))
+        assert np.abs(drag(x, v, None) - still).max() <= 1e-12 * max(1.0, np.abs(still).max())
+        assert np.abs(still).max() > 0  # the test means something: the moving nodes feel drag
