@@ -1193,8 +1193,9 @@ def build_model(
             if not np.isfinite(rmax):
                 break
             # converged, or stalled at round-off of the elastic forces (the balance force takes
-            # the remaining residual, which must be negligible against the weight)
-            if rmax <= 1e-12 * scale or (rmax > 0.5 * previous and rmax <= 1e-7 * scale):
+            # the remaining residual, which must be negligible against the weight). On small, stiff
+            # trees that round-off (~1e-16 of forces ~EI/l^2) reaches ~1e-6 of a light node's weight.
+            if rmax <= 1e-12 * scale or (rmax > 0.5 * previous and rmax <= 1e-5 * scale):
                 ok = True
                 break
             previous = rmax
