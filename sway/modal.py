@@ -399,10 +399,21 @@ class IntegratorModal:
         # projection, reconstruction) is one dense (6N, 12N + 1) map of [u, v, f0, f1, 1] (or
         # (6N, 9N + 1) of [u, v, f, 1] in still air): a single product instead of a dozen calls.
         self._composed = 72 * n * n <= 150_000
-        self._y = np.zeros(12 * n + 1)
-        self._y_calm = np.zeros(9 * n + 1)
-        self._y[-1] = 1.0
-        self._y_calm[-1] = 1.0
+        self._composed_last: tuple[float, bool, np.ndarray] | None = None
+        if self._composed:
+            small = []
+            for winds in (0, 2):  # still air; two winds (the step's ends)
+                blocks = 2 + winds + max(winds, 1)  # u, v, winds, drags (each N rows of 3) + e
+                y = np.zeros(3 * n * blocks + 9)
+                y[6 * n:6 * n + 9] = np.eye(3).reshape(-1)
+                rows = y.reshape(-1, 3)  # (blocks N + 3, 3)
+                w = [rows[2 * n + 3 + j * n:2 * n + 3 + (j + 1) * n] for j in range(winds)] + [None, None]
+                drag = _SmallNodeDrag(model, winds)
+                small.append((y, rows[:n], rows[n:2 * n], w[0], w[1], rows[:drag.src_rows],
+                              rows[drag.src_rows:], drag))
+            self._small = tuple(small)
+            z = np.empty(6 * n)
+            self._small_out = (z, z[:3 * n].reshape(n, 3), z[3 * n:].reshape(n, 3))
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
@@ -487,22 +498,25 @@ class IntegratorModal:
         return hit
 
     def _composed_map(self, dt: float, calm: bool) -> np.ndarray:
-        """``[u', v']`` after a step of ``dt`` as one matrix on ``[u, v, f0, f1, 1]`` (``[u, v, f, 1]``
-        when ``calm``: equal loads at both ends), cached per step size."""
+        """``[u', v']`` after a step of ``dt`` as one matrix on the step vector ``[u, v, e, (w0, w1,)
+        f0, f1]`` (``[u, v, e, f]`` when ``calm``: equal loads at both ends; ``e`` the flattened
+        3 x 3 identity, whose first entry carries the constant load), cached per step size."""
         key = (dt, calm)
         hit = self._step_cache.get(key)
         if hit is not None:
             return hit
         a, b0, b1 = self._osc.propagator(dt)
         phi, phi_m, load = self._phi, self._phi_m, self._rest_load
+        k, m = phi.shape
         rows = []
         for r in (0, 1):  # q', then q'' rows of the oscillator update
-            blocks = [a[:, r, 0, None] * phi_m, a[:, r, 1, None] * phi_m]
+            const = np.zeros((k, 9))
+            const[:, 0] = (b0[:, r] + b1[:, r]) * load
+            blocks = [a[:, r, 0, None] * phi_m, a[:, r, 1, None] * phi_m, const]
             if calm:
                 blocks.append((b0[:, r] + b1[:, r])[:, None] * phi)
             else:
-                blocks += [b0[:, r, None] * phi, b1[:, r, None] * phi]
-            blocks.append(((b0[:, r] + b1[:, r]) * load)[:, None])
+                blocks += [np.zeros((k, 2 * m)), b0[:, r, None] * phi, b1[:, r, None] * phi]
             rows.append(phi.T @ np.hstack(blocks))
         out = np.ascontiguousarray(np.vstack(rows))
         if len(self._step_cache) > 8:
@@ -511,28 +525,27 @@ class IntegratorModal:
         return out
 
     def _step_composed(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
-        """:meth:`step` for small models: one drag call and one dense product."""
+        """:meth:`step` for small models: the drag in a few dense products (:class:`_SmallNodeDrag`),
+        then one product for all the rest; every numpy call counts at this size."""
         t0 = float(state_in.time)
-        x = state_in.position
-        v = state_in.velocity
-        n = self._rest.shape[0]
-        m = 3 * n
-        if type(wind) is WindCalm:
-            y = self._y_calm
-            y[m:2 * m] = v.reshape(-1)
-            y[2 * m:3 * m] = self._drag(x, v, None).reshape(-1)
-            p = self._composed_map(dt, True)
+        calm = type(wind) is WindCalm
+        y, u, v, w0, w1, src, f, drag = self._small[0 if calm else 1]
+        np.subtract(state_in.position, self._rest, out=u)
+        np.copyto(v, state_in.velocity)
+        if not calm:
+            np.copyto(w0, self._wind_at_rest(wind, t0, dt))
+            np.copyto(w1, self._wind_at_rest(wind, t0 + dt, dt))
+        drag(src, f)
+        last = self._composed_last
+        if last is not None and last[0] == dt and last[1] is calm:
+            p = last[2]
         else:
-            y = self._y
-            y[m:2 * m] = v.reshape(-1)
-            w0 = self._wind_at_rest(wind, t0, dt)
-            w1 = self._wind_at_rest(wind, t0 + dt, dt)
-            y[2 * m:4 * m] = self._drag(x, v, w0, w1).reshape(-1)
-            p = self._composed_map(dt, False)
-        np.subtract(x, self._rest, out=y[:m].reshape(n, 3))
-        z = p @ y
-        np.add(self._rest, z[:m].reshape(n, 3), out=state_out.position)
-        state_out.velocity[...] = z[m:].reshape(n, 3)
+            p = self._composed_map(dt, calm)
+            self._composed_last = (dt, calm, p)
+        z, z_u, z_v = self._small_out
+        np.dot(p, y, out=z)
+        np.add(self._rest, z_u, out=state_out.position)
+        np.copyto(state_out.velocity, z_v)
         state_out.time = t0 + dt
 
     def step(self, state_in: Any, state_out: Any, wind: Any, dt: float) -> None:
@@ -678,6 +691,105 @@ class _NodeDrag:
         out = self.out[: rel.shape[0]]
         np.multiply(rel, coef[:, :, None], out=out)
         return out[0] if w1 is None else out
+
+
+class _SmallNodeDrag:
+    """The drag of :class:`_NodeDrag` for small trees, as a few dense products on the step's vector.
+
+    The step works on one vector ``y = [u, v, e, w_1 .. w_b, f_1 .. f_b]`` (displacements,
+    velocities, the 3 x 3 identity ``e`` that carries constants, the winds at the nodes, then the
+    drags to fill in), all (N, 3) blocks. Two products of its first blocks give, row by row,
+    ``[l; l; u_end; u_node]`` and ``[l; l_rep; u_end; u_node]`` (segment links ``l = diff (rest +
+    u)``, the relative flow ``u = w - v`` at both ends of every segment and at every node), so one
+    elementwise product and a sum give ``|l|^2``, ``l . u_end``, ``|u_end|^2`` and ``|u_node|^2``;
+    the cross-flow terms ``|u|^2 - (l.u)^2 / |l|^2`` are formed in place and a last product with
+    the drag weights (isotropic part, half silhouettes scattered to both end nodes, ``0.5 rho_air``,
+    zero on fixed nodes) gives every node's drag coefficient. Equal to
+    :meth:`sway.model.SwayModel.drag_force` to round-off (winds ``b`` = 0 means still air).
+    """
+
+    def __init__(self, model: Any, winds: int) -> None:
+        n = int(model.node_count)
+        m = n - 1
+        b = max(winds, 1)  # flows (still air is one flow, -v)
+        self.n, self.m, self.b = n, m, b
+        half, iso = _drag_parts(model.node_tree, model.material)
+        scale = np.where(np.asarray(model.node_fixed, dtype=bool), 0.0, 0.5 * model.material.air_density)
+        parent = np.asarray(model.node_tree.node_parent)[1:].astype(np.int64)
+        rest = np.asarray(model.rest_position, dtype=float)
+        seg = np.arange(m)
+        ends = np.concatenate([seg + 1, parent])  # child end, then parent end, of every segment
+        rows = 4 * b * m + b * n + m  # [l | l . u_end (2bm) | u_end^2 (2bm) | u_node^2 (bn)] after products
+        src = 2 * n + 3 + winds * n  # blocks u, v, e, w_j (rows of 3)
+        self.src_rows = src
+        ri, ci, vi = [], [], []  # COO entries of the stacked gathers [g1; g2]
+
+        def put(r, c, val):
+            ri.append(np.asarray(r, dtype=np.int64).reshape(-1))
+            ci.append(np.asarray(c, dtype=np.int64).reshape(-1))
+            vi.append(np.broadcast_to(np.asarray(val, dtype=float), np.shape(r)).reshape(-1))
+
+        link_rest = rest[1:] - rest[parent]  # (m, 3), carried by the identity block e
+
+        def put_link(r0):  # l = (u_child - u_parent) + rest link
+            put(r0 + seg, seg + 1, 1.0)
+            put(r0 + seg, parent, -1.0)
+            for c in range(3):
+                put(r0 + seg, np.full(m, 2 * n + c), link_rest[:, c])
+
+        def put_flow(r0, j, nodes):  # u = w_j - v
+            k = nodes.size
+            put(r0 + np.arange(k), n + nodes, -1.0)
+            if winds:
+                put(r0 + np.arange(k), 2 * n + 3 + j * n + nodes, 1.0)
+
+        put_link(0)
+        put_link(rows)
+        for j in range(b):
+            put_link(rows + m + 2 * j * m)  # l_rep against u_end, both ends
+            put_link(rows + m + 2 * j * m + m)
+            put_flow(m + 2 * j * m, j, ends)
+            put_flow(m + 2 * b * m + 2 * j * m, j, ends)
+            put_flow(rows + m + 2 * b * m + 2 * j * m, j, ends)
+            put_flow(m + 4 * b * m + j * n, j, np.arange(n))
+            put_flow(rows + m + 4 * b * m + j * n, j, np.arange(n))
+        g12 = scipy.sparse.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))),
+                                      shape=(2 * rows, src))
+        wr, wc, wv = [], [], []  # sqrt terms -> drag coefficient per node (transposed: node rows)
+        for j in range(b):
+            wr += [j * n + ends, j * n + np.arange(n)]
+            wc += [2 * j * m + np.arange(2 * m), 2 * b * m + j * n + np.arange(n)]
+            wv += [np.concatenate([half, half]) * scale[ends], iso * scale]
+        weights_t = scipy.sparse.csr_matrix((np.concatenate(wv), (np.concatenate(wr), np.concatenate(wc))),
+                                            shape=(b * n, 2 * b * m + b * n))
+        self.dense = n <= 64  # small: dense products have less overhead than sparse ones
+        self.g12 = g12.toarray() if self.dense else g12
+        self.weights = weights_t.T.toarray() if self.dense else weights_t
+        self.rows = rows
+        self.ones = np.ones(3)
+        self.lu = slice(m, m + 2 * b * m)
+        self.lu_shape = (2 * b, m)
+        self.se_stop = m + 4 * b * m
+        self.node_rows = slice(m + 4 * b * m, rows)
+
+    def __call__(self, src: np.ndarray, out: np.ndarray) -> None:
+        """Drag [N] into ``out`` (b N, 3) from the step vector's first blocks ``src`` (rows of 3)."""
+        m = self.m
+        r12 = np.dot(self.g12, src) if self.dense else self.g12 @ src
+        r1 = r12[:self.rows]
+        q = np.dot(r1 * r12[self.rows:], self.ones)
+        if m:
+            lu = q[self.lu].reshape(self.lu_shape)
+            lu *= lu
+            lu /= q[:m]
+            z = q[self.se_stop - 2 * self.b * m:]
+            z[:lu.size] -= lu.reshape(-1)
+            np.maximum(z, 0.0, out=z)
+        else:
+            z = q
+        np.sqrt(z, out=z)
+        coef = np.dot(z, self.weights) if self.dense else self.weights @ z
+        np.multiply(r1[self.node_rows], coef[:, None], out=out)
 
 
 class _RestWindSampler:

@@ -172,7 +172,7 @@ def _t_tree_model():
     return build_model(node_tree_every_point(skeleton), MAT)
 
 def test_fast_drag_equals_the_model_drag(rod):
-    from sway.modal import _NodeDrag
+    from sway.modal import _NodeDrag, _SmallNodeDrag
 
     rng = np.random.default_rng(3)
     for model in (rod, _t_tree_model(), build_model(cantilever(segment_count=1), MAT, gravity=False)):
@@ -189,4 +189,32 @@ def test_fast_drag_equals_the_model_drag(rod):
             assert np.abs(drag(x, v, w) - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
         still = model.drag_force(x, v, np.zeros((n, 3)))
         assert np.abs(drag(x, v, None) - still).max() <= 1e-12 * max(1.0, np.abs(still).max())
+        # the small-tree form (a few dense products on [u, v, e, winds] rows)
+        for winds in ((w0, w1), ()):
+            small = _SmallNodeDrag(model, len(winds))
+            src = np.concatenate([x - model.rest_position, v, np.eye(3), *winds])
+            assert src.shape == (small.src_rows, 3)
+            got = np.empty((max(len(winds), 1) * n, 3))
+            small(src, got)
+            for g, w in zip(got.reshape(-1, n, 3), winds or (np.zeros((n, 3)),)):
+                ref = model.drag_force(x, v, w)
+                assert np.abs(g - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
         assert np.abs(still).max() > 0  # the test means something: the moving nodes feel drag
+
+
+def test_large_tree_path_equals_the_composed_small_path(rod):
+    # small models run one composed dense map per step; large ones project, step the oscillators
+    # and reconstruct separately (reusing the last output's modal coordinates): same numbers
+    from sway.wind import WindCalm
+
+    start = rod.rest_state()
+    start.velocity[1:] = 0.3
+    for wind in (WIND, WindCalm()):
+        small = IntegratorModal(rod, frame_rate=24.0)
+        large = IntegratorModal(rod, frame_rate=24.0)
+        assert small._composed
+        large._composed, large._reuse = False, True
+        a = simulate(rod, wind, integrator=small, duration=1.0, start_state=start)
+        b = simulate(rod, wind, integrator=large, duration=1.0, start_state=start)
+        assert a.ok and b.ok and np.abs(a.displacement()).max() > 1e-3
+        np.testing.assert_allclose(a.frame_position, b.frame_position, rtol=0, atol=1e-12)
