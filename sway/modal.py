@@ -417,6 +417,14 @@ class IntegratorModal:
         note["kept"] = modes.mode_count
         note["highest_kept_hz"] = float(modes.frequency[-1])
         self.selection = note
+        # the step map of the step that will be taken (one per frame, or dt) is part of the set-up
+        step = dt if dt is not None else (1.0 / frame_rate if frame_rate is not None else None)
+        if step is not None:
+            if self._composed:
+                for calm in (True, False):
+                    self._composed_map(float(step), calm)
+            else:
+                self._coefficients(float(step))
 
     def _trial_peaks(self, modes: NodeModes, wind: Any, duration: float | None, rate: float) -> np.ndarray:
         """Peak displacement [m] of each candidate mode alone under the drag load at rest."""
@@ -827,20 +835,22 @@ class _RestWindSampler:
             return None
         if position.shape[0] * int(wind.mode_count) > 5_000_000:
             return None
-        try:
-            sampler = cls(wind, position)
-        except (AttributeError, TypeError, ValueError):
-            return None
         t_check = float(wind.start) + float(wind.ramp) + 0.37
         if wind.stop is not None and t_check >= float(wind.stop):
             return None
+        # the formula is checked on a spread subset of the points (at most 64; the full set costs
+        # an (N, M) cosine per check, as much as building the sampler), steady and in the ramp
+        probe = position[:: max(1, position.shape[0] // 64)]
         checks = [t_check] + ([float(wind.start) + 0.5 * float(wind.ramp)] if wind.ramp > 0 else [])
-        for t in checks:
-            exact = np.asarray(wind.velocity(t, position), dtype=float)
-            if not np.allclose(sampler(t), exact, rtol=1e-9, atol=1e-9 * (1.0 + wind.max_speed())):
-                return None
-        sampler._chunk = None
-        return sampler
+        try:
+            small = cls(wind, probe)
+            for t in checks:
+                exact = np.asarray(wind.velocity(t, probe), dtype=float)
+                if not np.allclose(small(t), exact, rtol=1e-9, atol=1e-9 * (1.0 + wind.max_speed())):
+                    return None
+            return cls(wind, position)
+        except (AttributeError, TypeError, ValueError):
+            return None
 
     #: samples computed together for a run of equal steps (one matrix product for all of them)
     chunk = 16
