@@ -17,11 +17,17 @@ load held linear in time over the step (:class:`sway.beam.ModalOscillators`). An
 :meth:`IntegratorModal.stable_step` is ``inf``; ``simulate`` takes one step per frame.
 
 Per step: the wind is sampled at the rest positions at the step's start and end; the drag
-``model.drag_force(x, v, wind)`` is evaluated on the current (reconstructed) positions and
+(that of ``model.drag_force(x, v, wind)``) is evaluated on the current (reconstructed) positions and
 velocities, so the aerodynamic damping of relative velocity is kept (lagged by one step); the
 node damping ``K_air`` is projected onto the modes (exactly diagonal when ``K_air`` is
 proportional to the node mass, else its diagonal is kept and the neglected off-diagonal part is
 reported in :attr:`IntegratorModal.damping_coupling`).
+
+Speed: the drag is computed here with the model's own arithmetic (equal to ``model.drag_force`` to
+round-off; tangents once for both winds, no argument checks); still air (:class:`sway.wind.WindCalm`)
+takes one drag and one load projection; the turbulent wind at the rest positions is precomputed as
+cosines and sines and sampled in chunks of steps; large products go as single matrix-vector
+products; small models (up to 45 nodes) do the whole linear part of a step as one dense product.
 
 Where it is wrong:
 
