@@ -166,11 +166,7 @@ class WindGust(Wind):
     def __post_init__(self) -> None:
         c = type(self).__name__
         object.__setattr__(self, "speed", _finite(c, "speed", self.speed, minimum=0.0))
-        object.__setattr__(self, "direction", _unit(c, "direction", self.direction))
-        object.__setattr__(self, "start", _finite(c, "start", self.start))
-        object.__setattr__(self, "stop", None if self.stop is None else _stop(c, self.start, self.stop))
-        object.__setattr__(self, "ramp", _finite(c, "ramp", self.ramp, minimum=0.0))
-        _front_check(c, self)
+        _check_direction_and_timing(c, self)
 
     def _local_time(self, time: float, x: np.ndarray) -> np.ndarray | float:
         return _front_local_time(self, time, x)
@@ -188,8 +184,7 @@ class WindGust(Wind):
         return self.speed
 
     def describe(self) -> str:
-        stop = "never stopping" if self.stop is None else f"stopping at {self.stop:g} s"
-        front = "" if self.front_speed is None else f", fronts travelling at {self.front_speed:g} m/s"
+        stop, front = _timing_text(self)
         return (f"gust: {self.speed:g} m/s toward {_vector_text(self.direction)} from {self.start:g} s, "
                 f"{stop} (ramp {self.ramp:g} s{front})")
 
@@ -231,11 +226,7 @@ class WindSine(Wind):
         object.__setattr__(self, "mean", _finite(c, "mean", self.mean))
         object.__setattr__(self, "amplitude", _finite(c, "amplitude", self.amplitude, minimum=0.0))
         object.__setattr__(self, "frequency", _finite(c, "frequency", self.frequency, minimum=0.0, strict=True))
-        object.__setattr__(self, "direction", _unit(c, "direction", self.direction))
-        object.__setattr__(self, "start", _finite(c, "start", self.start))
-        object.__setattr__(self, "stop", None if self.stop is None else _stop(c, self.start, self.stop))
-        object.__setattr__(self, "ramp", _finite(c, "ramp", self.ramp, minimum=0.0))
-        _front_check(c, self)
+        _check_direction_and_timing(c, self)
 
     def velocity(self, time: float, position: np.ndarray) -> np.ndarray:
         x = _positions(position)
@@ -252,8 +243,7 @@ class WindSine(Wind):
         return abs(self.mean) + self.amplitude
 
     def describe(self) -> str:
-        stop = "never stopping" if self.stop is None else f"stopping at {self.stop:g} s"
-        front = "" if self.front_speed is None else f", fronts travelling at {self.front_speed:g} m/s"
+        stop, front = _timing_text(self)
         return (f"sine: {self.mean:g} + {self.amplitude:g} sin(2 pi {self.frequency:g} Hz t) m/s toward "
                 f"{_vector_text(self.direction)} from {self.start:g} s, {stop} (ramp {self.ramp:g} s{front})")
 
@@ -262,6 +252,22 @@ class WindSine(Wind):
                 "frequency": self.frequency, "direction": list(self.direction), "start": self.start,
                 "stop": self.stop, "ramp": self.ramp, "front_speed": self.front_speed,
                 "front_origin": list(self.front_origin)}
+
+
+def _check_direction_and_timing(cls: str, wind: Any) -> None:
+    """Validate and normalise the fields gust and sine share: direction, start, stop, ramp, fronts."""
+    object.__setattr__(wind, "direction", _unit(cls, "direction", wind.direction))
+    object.__setattr__(wind, "start", _finite(cls, "start", wind.start))
+    object.__setattr__(wind, "stop", None if wind.stop is None else _stop(cls, wind.start, wind.stop))
+    object.__setattr__(wind, "ramp", _finite(cls, "ramp", wind.ramp, minimum=0.0))
+    _front_check(cls, wind)
+
+
+def _timing_text(wind: Any) -> tuple[str, str]:
+    """The stop and front parts of a gust's or sine's description."""
+    stop = "never stopping" if wind.stop is None else f"stopping at {wind.stop:g} s"
+    front = "" if wind.front_speed is None else f", fronts travelling at {wind.front_speed:g} m/s"
+    return stop, front
 
 
 def _front_check(cls: str, wind: Any) -> None:
