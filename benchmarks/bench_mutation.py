@@ -1,6 +1,6 @@
 """Benchmark: mutation score of the test suite (planted one-line defects, one at a time).
 
-Run: ``python benchmarks/bench_mutation.py [--modules growth/lsystem_expr.py,sway/modal.py]
+Run: ``python benchmarks/bench_mutation.py [--modules growth/lsystem_expr.py,sway/integrators/modal.py]
 [--max-mutants 60] [--seed 0] [--timeout S] [--jobs 1] [--json out.json] [--survivors-of out.json]
 [--list [--diff]]``
 
@@ -93,7 +93,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "export/skinning.py": ["tests/export/test_skinning.py", "tests/export/test_usd.py"],
     "export/tube.py": ["tests/export/test_mesh.py", "tests/export/test_usd.py"],
     "export/mesh.py": ["tests/export/test_mesh.py"],
-    "sway/modal.py": [
+    "sway/integrators/modal.py": [
         "tests/sway/test_modal.py",
         "tests/sway/test_defects_regression.py",
         "tests/sway/test_mutation_kills.py",
@@ -104,8 +104,19 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/sway/test_branch_convergence.py",
         "tests/sway/test_calibration.py",
     ],
-    "sway/integrate.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
-    "sway/beam.py": ["tests/sway/test_beam.py"],
+    "sway/forces/elastic.py": [
+        "tests/sway/test_model.py",
+        "tests/sway/test_defects_regression.py",
+        "tests/sway/test_branch_convergence.py",
+        "tests/sway/test_calibration.py",
+    ],
+    "sway/forces/drag.py": ["tests/sway/test_model.py", "tests/sway/test_wind.py"],
+    "sway/integrators/base.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
+    "sway/integrators/symplectic.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
+    "sway/integrators/verlet.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
+    "sway/integrators/implicit.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
+    "sway/simulate.py": ["tests/sway/test_integrate.py", "tests/sway/test_paper_examples.py"],
+    "sway/reference/beam.py": ["tests/sway/test_beam.py"],
     "sway/wind.py": ["tests/sway/test_wind.py"],
 }
 

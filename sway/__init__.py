@@ -1,23 +1,16 @@
 """sway: the node model of Kono, Sato & Chiba, wind fields and integrators (NodeTree -> Motion)."""
 
-from sway.integrate import (
-    INTEGRATORS,
-    ImplicitMethod,
-    Integrator,
-    IntegratorImplicit,
-    IntegratorSymplecticEuler,
-    IntegratorVerlet,
-    integrator_class,
-    integrator_names,
-    max_angular_frequency,
-    register_integrator,
-    simulate,
-)
+from sway.integrators.auto import IntegratorAuto
+from sway.integrators.base import Integrator, max_angular_frequency
+from sway.integrators.implicit import ImplicitMethod, IntegratorImplicit
+from sway.integrators.modal import IntegratorModal
+from sway.integrators.symplectic import IntegratorSymplecticEuler
+from sway.integrators.verlet import IntegratorVerlet
+from sway.registry import INTEGRATORS, integrator_class, integrator_names, register_integrator
+from sway.simulate import simulate
 from sway.forces import NodeForce, SpringForce, TimeForce
 from sway.material import Material
 from sway.model import AxialMode, ModelReading, SagFreeError, SwayModel, build_model
-from sway.modal import IntegratorModal  # registers the "modal" integrator
-from sway.auto import IntegratorAuto  # registers the "auto" integrator
 from sway.motion import Motion, SwayDivergedError, SwayStatus
 from sway.state import SwayState
 from sway.wind import (

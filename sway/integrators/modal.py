@@ -54,10 +54,9 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from sway.beam import ModalOscillators
+from sway.integrators.oscillators import ModalOscillators
 from sway.forces import check_forces, total_force
-from sway.integrate import register_integrator
-from sway.model import _drag_parts
+from sway.forces.drag import drag_parts as _drag_parts
 from sway.wind import WindCalm, WindTurbulent
 
 __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
@@ -1102,4 +1101,3 @@ class _RestWindSampler:
         return out
 
 
-register_integrator("modal", IntegratorModal)

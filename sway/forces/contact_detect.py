@@ -13,7 +13,7 @@ at a fork) and every pair whose depth in the rest shape is above ``-rest_clearan
 Detection: a bounding-volume hierarchy built once over the rest shape (median split on the longest
 axis) and refitted at every call, queried once per capsule (``O(N log N)`` for well-separated
 branches), then the exact segment-segment closest points (parallel and point-like segments
-handled). The kernels are compiled with numba (``sway.contact_kernels``, imported on first use);
+handled). The kernels are compiled with numba (``sway.forces.contact_kernels``, imported on first use);
 :func:`crossings_brute_force` is the all-pairs numpy oracle the tests compare them with.
 
 The report (:class:`CrossingReport`) is what :func:`sway.integrate.simulate` records on the Motion
@@ -174,7 +174,7 @@ class CrossingDetector:
     """
 
     def __init__(self, capsules: BranchCapsules) -> None:
-        from sway import contact_kernels as kern
+        from sway.forces import contact_kernels as kern
 
         self._kern = kern
         self.capsules = capsules
@@ -255,7 +255,7 @@ def _crossings(c: BranchCapsules, i, j, s, t, depth) -> Crossings:
 
 def _closest_parameters_numpy(p0, p1, q0, q1):
     """Vectorised twin of ``contact_kernels.closest_parameters`` over (K, 3) arrays (the oracle)."""
-    from sway.contact_kernels import DEGENERATE, PARALLEL
+    from sway.forces.contact_kernels import DEGENERATE, PARALLEL
 
     d1 = p1 - p0
     d2 = q1 - q0

@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 
 from sway.forces import check_forces, force_name, is_state_dependent, total_force
-from sway.integrate import IntegratorImplicit, register_integrator
-from sway.modal import IntegratorModal
+from sway.integrators.implicit import IntegratorImplicit
+from sway.integrators.modal import IntegratorModal
 from sway.state import SwayState
 
 __all__ = ["IntegratorAuto"]
@@ -273,4 +273,3 @@ class IntegratorAuto:
                                 f"of the tolerances (modal projection drops {1000 * drop:.3g} mm)")
 
 
-register_integrator("auto", IntegratorAuto)

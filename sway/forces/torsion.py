@@ -159,11 +159,11 @@ def torsion_forces(a, u, la, lb, a0, c0, alpha, k1, kt, phi_k, phi_b):
 
 
 def compiled_kernels():
-    """The module :mod:`sway._torsion_numba` (numba kernels), or None where numba is not installed."""
+    """The module :mod:`sway.forces._torsion_numba` (numba kernels), or None where numba is not installed."""
     global _COMPILED
     if _COMPILED is None:
         try:
-            from sway import _torsion_numba
+            from sway.forces import _torsion_numba
         except ImportError:  # pragma: no cover - numba is in the project's environment
             _COMPILED = False
         else:
@@ -199,3 +199,97 @@ def tree_solve(diag: np.ndarray, off: np.ndarray, parent: np.ndarray, rhs: np.nd
                        (np.concatenate([np.arange(n), j, parent[j]]), np.concatenate([np.arange(n), parent[j], j]))),
                       shape=(n, n))
     return spla.spsolve(h, rhs)  # pragma: no cover
+
+
+# -- the model's twist (quasi-static, eliminated at each evaluation) -------------------------------
+
+
+def prepare_twist(model) -> None:
+    """Index arrays of the twist solve: H's constant part, its tree structure (see sway.torsion)."""
+    w = model._work
+    t = model.twist_node.shape[0]
+    tk = model.pair_twist[:, 0]
+    tb = model.pair_twist[:, 1]
+    tk_ext = np.where(tk < 0, t, tk).astype(np.int64)
+    tb_ext = np.where(tb < 0, t, tb).astype(np.int64)
+    kt = np.ascontiguousarray(model.pair_twist_stiffness, dtype=np.float64)
+    alpha = w["alpha"]
+    w["tw_k"] = tk_ext
+    w["tw_b"] = tb_ext
+    w["tw_kt"] = kt
+    w["tw_kt_alpha"] = kt * alpha
+    w["tw_diag"] = (np.bincount(tb_ext, weights=kt, minlength=t + 1)
+                    + np.bincount(tk_ext, weights=kt * alpha * alpha, minlength=t + 1))[:t]
+    off = np.zeros(t)
+    par = np.full(t, -1, dtype=np.int64)
+    has = tb >= 0
+    off[tb[has]] = (kt * alpha)[has]
+    par[tb[has]] = tk[has]
+    if np.any(par >= np.arange(t)):
+        raise ValueError("SwayModel: twist unknowns must follow their parent's (nodes parents first)")
+    w["tw_off"] = off
+    w["tw_parent"] = par
+    w["tw_phi"] = np.zeros(t + 1)  # the last twist solve, with a 0 slot for "none"
+    p = model.pair_count
+    w["tw_g"] = np.empty((3, p))  # g1, g2, psi
+    w["tw_pk"] = np.empty(p)
+    w["tw_pb"] = np.empty(p)
+
+
+def twist_solve(model, g1, g2, psi, lb) -> np.ndarray:
+    """The twist angles [rad] minimising the energy at given pair scalars, (T + 1,) (last: 0)."""
+    w = model._work
+    t = model.twist_node.shape[0]
+    tk, tb = w["tw_k"], w["tw_b"]
+    klb2 = w["k1"] * lb * lb
+    diag = w["tw_diag"] + np.bincount(tk, weights=klb2 * np.maximum(g2, 0.0), minlength=t + 1)[:t]
+    psi_kt = psi * w["tw_kt"]
+    rhs = (np.bincount(tk, weights=klb2 * g1 - psi * w["tw_kt_alpha"], minlength=t + 1)
+           - np.bincount(tb, weights=psi_kt, minlength=t + 1))[:t]
+    phi = w["tw_phi"]
+    phi[:t] = tree_solve(diag, w["tw_off"], w["tw_parent"], rhs)
+    phi[t] = 0.0
+    return phi
+
+
+def torsion_into(model, a, u, la, lb, col_pairs) -> None:
+    """Add the torsion terms' forces on a and b at the energy-minimising twist to ``col_pairs``."""
+    w = model._work
+    kernels = compiled_kernels()
+    if kernels is None:  # pragma: no cover - numba is in the project's environment
+        _, g1, g2, psi = torsion_scalars(a, u, w["a0"], w["c0"], w["alpha"])
+        phi = twist_solve(model, g1, g2, psi, lb)
+        f_a, f_b, _, _ = torsion_forces(a, u, la, lb, w["a0"], w["c0"], w["alpha"], w["k1"], w["tw_kt"],
+                                        phi[w["tw_k"]], phi[w["tw_b"]])
+        col_pairs[0] += f_a
+        col_pairs[1] += f_b
+        return
+    g1, g2, psi = w["tw_g"]
+    kernels.scalars(a, u, w["a0"], w["c0"], w["alpha"], g1, g2, psi)
+    phi = twist_solve(model, g1, g2, psi, lb)
+    pk = phi.take(w["tw_k"], out=w["tw_pk"])
+    pb = phi.take(w["tw_b"], out=w["tw_pb"])
+    kernels.forces(a, u, la, lb, w["a0"], w["c0"], w["alpha"], w["k1"], w["tw_kt"], pk, pb,
+                   col_pairs[0], col_pairs[1])
+
+
+def twist_angle(model, position: np.ndarray) -> np.ndarray:
+    """The sections' twist angles [rad] that minimise the energy at ``position``, (N,).
+
+    Node ``k``'s entry is the twist of its section frame about its segment's tangent, beyond the
+    minimal rotation from the rest tangent (0 for the root, fixed nodes, and without torsion).
+    """
+    from sway.forces.elastic import pair_relative  # elastic imports this module
+
+    position = model._check_position(position)
+    out = np.zeros(model.node_count)
+    if not model.torsion:
+        return out
+    d_a, d_b, _ = pair_relative(model, position)
+    w = model._work
+    la = np.sqrt(_dot(d_a, d_a))
+    lb = np.sqrt(_dot(d_b, d_b))
+    _, g1, g2, psi = torsion_scalars(d_a / la, d_b / lb, w["a0"], w["c0"], w["alpha"])
+    phi = twist_solve(model, g1, g2, psi, lb)
+    out[model.twist_node] = phi[:-1]
+    return out

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from sway.contact import BranchCapsules, CrossingDetector, Crossings
+from sway.forces.contact_detect import BranchCapsules, CrossingDetector, Crossings
 
 __all__ = ["BranchContact", "DEFAULT_SKIN"]
 
