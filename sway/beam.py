@@ -1,0 +1,10 @@
+"""Old import path of :mod:`sway.reference.beam` (moved there).
+
+This module *is* that one (``sys.modules`` alias), so patching an attribute here patches the code
+that uses it."""
+
+import sys
+
+import sway.reference.beam as _moved
+
+sys.modules[__name__] = _moved
