@@ -170,13 +170,15 @@ def breakdown(args, wind) -> None:
     wv = np.asarray(wind.velocity(0.0, x))
     integ = IntegratorImplicit(model)
     integ._update_jacobian(x, v, wv)
+    work = model.new_workspace()  # the benchmark's own scratch, as an integrator holds one
+    model.internal_force(x, work=work)
     parts = {
-        "model.internal_force": lambda: model.internal_force(x),
-        "model.drag_force": lambda: model.drag_force(x, v, wv),
+        "model.internal_force": lambda: model.internal_force(x, work=work),
+        "model.drag_force": lambda: model.drag_force(x, v, wv, work=work),
         "model.damping_force": lambda: model.damping_force(v),
-        "model.velocity_force (reused links)": lambda: model.velocity_force(x, v, wv, reuse_links=True),
+        "model.velocity_force (reused links)": lambda: model.velocity_force(x, v, wv, reuse_links=True, work=work),
         "wind.velocity (gust)": lambda: wind.velocity(0.0, x),
-        "model.stiffness_matrix": lambda: model.stiffness_matrix(x),
+        "model.stiffness_matrix": lambda: model.stiffness_matrix(x, work=work),
         "implicit: assemble + splu": lambda: (integ._lu.clear(), integ._factor(1.0 / 24.0)),
         "implicit: triangular solves": lambda: integ._solve(integ._factor(1.0 / 24.0), v),
     }

@@ -101,7 +101,7 @@ from sway.forces import torsion as _torsion
 from sway.forces.drag import drag_parts as _drag_parts  # noqa: F401  (old import path)
 from sway.forces.elastic import ModelReading, _dot, pair_energy, pair_forces
 
-__all__ = ["ModelReading", "AxialMode", "SwayModel", "build_model", "SagFreeError", "pair_forces", "pair_energy",
+__all__ = ["ModelReading", "AxialMode", "SwayModel", "ModelWorkspace", "build_model", "SagFreeError", "pair_forces", "pair_energy",
            "free_stiffness_factor", "TwistCondensedFactor"]
 
 
@@ -125,14 +125,36 @@ class SagFreeError(ValueError):
 
 
 
+class ModelWorkspace(dict):
+    """The scratch of one caller's force evaluations of a :class:`SwayModel` (``model.new_workspace()``).
+
+    It maps names to the model's read-only index arrays (shared) and to this caller's own buffers
+    (the segment vectors and unit table of the last evaluation, the pair coefficients, the twist
+    angles, the drag terms). Pass it as ``work=`` to the model's force functions; never share one
+    between two integrators or threads.
+    """
+
+    __slots__ = ()
+
+    @property
+    def link_serial(self) -> int:
+        """Bumped whenever this workspace's segment vectors are recomputed (every force evaluation):
+        a caller that noted it right after ``internal_force(x, work=w)`` may pass
+        ``reuse_links=True, work=w`` to :meth:`SwayModel.velocity_force` at ``x`` while it is unchanged."""
+        return int(self.get("link_serial", 0))
+
+
 @dataclass(frozen=True, eq=False)
 class SwayModel:
     """A tree's constant simulation model (MuJoCo's ``mjModel``): build it with :func:`build_model`.
 
-    All arrays are read-only. ``N`` is ``node_count``; ``V`` the virtual clamp neighbours (one per
-    fixed root with children), held at ``virtual_position``; node indices ``>= N`` in
-    ``pair_node`` name them. Work buffers make force evaluation allocation-light, so one model must
-    not be evaluated from several threads at once.
+    Immutable data only: all arrays are read-only, and so are the index arrays and constants
+    derived from them (``_derived``). ``N`` is ``node_count``; ``V`` the virtual clamp neighbours
+    (one per fixed root with children), held at ``virtual_position``; node indices ``>= N`` in
+    ``pair_node`` name them. The scratch of a force evaluation lives in a :class:`ModelWorkspace`
+    that the caller owns (``new_workspace()``, passed as ``work=``; each integrator keeps its own),
+    so any number of integrators may share one model (a call without ``work=`` uses a private
+    temporary workspace: correct, a little slower).
 
     Attributes:
         node_tree: the tree the model was built from.
@@ -207,7 +229,7 @@ class SwayModel:
     pair_twist_stiffness: np.ndarray | None = None
     pair_twist: np.ndarray | None = None
     twist_node: np.ndarray | None = None
-    _work: dict = field(default_factory=dict, repr=False)
+    _derived: dict = field(default_factory=dict, repr=False, init=False, compare=False)
     first_frequency_unloaded: float = math.nan
     node_point_mass: np.ndarray | None = None
     gravity_stable: bool = True
@@ -273,12 +295,14 @@ class SwayModel:
         free = np.flatnonzero(~self.node_fixed)
         return (3 * free[:, None] + np.arange(3)[None, :]).reshape(-1)
 
-    @property
-    def link_serial(self) -> int:
-        """A counter bumped whenever the work buffers' segment vectors are recomputed (every force
-        evaluation): a caller that noted it right after ``internal_force(x)`` may pass
-        ``reuse_links=True`` to :meth:`velocity_force` at ``x`` while it is unchanged."""
-        return int(self._work.get("link_serial", 0))
+    def new_workspace(self) -> "ModelWorkspace":
+        """A fresh workspace for this model's force evaluations: the scratch one caller owns."""
+        work = ModelWorkspace(self._derived)  # the read-only constants, shared by reference
+        _elastic.elastic_buffers(self, work)
+        _drag.drag_buffers(self, work)
+        if self.torsion:
+            _torsion.twist_buffers(self, work)
+        return work
 
     def rest_state(self) -> SwayState:
         """The grown shape at rest, time 0."""
@@ -290,25 +314,19 @@ class SwayModel:
         _drag.prepare_drag(self)
         if self.torsion:
             _torsion.prepare_twist(self)
+        for value in self._derived.values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
 
     def _prepare_torsion(self) -> None:
         return _torsion.prepare_twist(self)
 
-    def _twist_solve(self, g1, g2, psi, lb) -> np.ndarray:
-        return _torsion.twist_solve(self, g1, g2, psi, lb)
-
-    def _torsion_into(self, a, u, la, lb, col_pairs) -> None:
-        return _torsion.torsion_into(self, a, u, la, lb, col_pairs)
-
-    def twist_angle(self, position: np.ndarray) -> np.ndarray:
+    def twist_angle(self, position: np.ndarray, *, work: "ModelWorkspace | None" = None) -> np.ndarray:
         """The sections' twist angles [rad] that minimise the energy at ``position``, (N,).
 
         Delegates to :func:`sway.forces.torsion.twist_angle`.
         """
-        return _torsion.twist_angle(self, position)
-
-    def _link_units(self, position: np.ndarray) -> None:
-        return _elastic.link_units(self, position)
+        return _torsion.twist_angle(self, position, work=work)
 
     # -- forces --------------------------------------------------------------------------------
 
@@ -318,38 +336,39 @@ class SwayModel:
             raise ValueError(f"{name} must have shape ({self.node_count}, 3), got {position.shape}")
         return position
 
-    def elastic_force(self, position: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    def elastic_force(self, position: np.ndarray, *, out: np.ndarray | None = None,
+                      work: "ModelWorkspace | None" = None) -> np.ndarray:
         """Distance + direction forces only (no gravity, no balance force) [N], shape (N, 3).
 
         Delegates to :func:`sway.forces.elastic.elastic_force`.
         """
-        return _elastic.elastic_force(self, position, out=out)
+        return _elastic.elastic_force(self, position, out=out, work=work)
 
-    def internal_force(self, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def internal_force(self, position: np.ndarray, out: np.ndarray | None = None, *,
+                       work: "ModelWorkspace | None" = None) -> np.ndarray:
         """Elastic forces + gravity + balance force [N], shape (N, 3); zero rows on fixed nodes.
 
         Delegates to :func:`sway.forces.elastic.internal_force`.
         """
-        return _elastic.internal_force(self, position, out)
+        return _elastic.internal_force(self, position, out, work=work)
 
-    def drag_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray) -> np.ndarray:
+    def drag_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray, *,
+                   work: "ModelWorkspace | None" = None) -> np.ndarray:
         """Aerodynamic drag ``0.5 rho_air C_d A(u_rel) |u_rel| u_rel``, ``u_rel = wind - velocity`` [N], (N, 3).
 
         Delegates to :func:`sway.forces.drag.drag_force`.
         """
-        return _drag.drag_force(self, position, velocity, wind_velocity)
+        return _drag.drag_force(self, position, velocity, wind_velocity, work=work)
 
     def velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray, *,
-                       out: np.ndarray | None = None, reuse_links: bool = False) -> np.ndarray:
+                       out: np.ndarray | None = None, reuse_links: bool = False,
+                       work: "ModelWorkspace | None" = None) -> np.ndarray:
         """Drag + air damping, ``drag_force(x, v, w) + damping_force(v)`` [N], (N, 3), in one pass.
 
         Delegates to :func:`sway.forces.drag.velocity_force`.
         """
-        return _drag.velocity_force(self, position, velocity, wind_velocity, out=out, reuse_links=reuse_links)
-
-    def _velocity_force(self, velocity: np.ndarray, wind_velocity: np.ndarray, out: np.ndarray | None, *,
-                        damping: bool) -> np.ndarray:
-        return _drag.drag_from_links(self, velocity, wind_velocity, out, damping=damping)
+        return _drag.velocity_force(self, position, velocity, wind_velocity, out=out, reuse_links=reuse_links,
+                                    work=work)
 
     def damping_force(self, velocity: np.ndarray) -> np.ndarray:
         """Air damping ``-K_air v`` [N], shape (N, 3); zero rows on fixed nodes.
@@ -375,7 +394,7 @@ class SwayModel:
             The projected positions [m], (N, 3).
         """
         position = self._check_position(position)
-        w = self._work
+        w = self._derived  # the depth levels: a constant of the model, cached on first use
         if "levels" not in w:
             parent = self.node_tree.node_parent
             depth = np.zeros(self.node_count, dtype=np.int64)
@@ -405,39 +424,30 @@ class SwayModel:
         l0 = self.node_tree.segment_length[1:]
         return float(np.max(np.abs(length - l0) / l0))
 
-    def _pair_relative(self, position: np.ndarray, dtype=np.float64):
-        return _elastic.pair_relative(self, position, dtype)
-
-    def elastic_energy(self, position: np.ndarray) -> float:
+    def elastic_energy(self, position: np.ndarray, *, work: "ModelWorkspace | None" = None) -> float:
         """Elastic energy of the balanced terms [J] (the potential of the balanced reading).
 
         Delegates to :func:`sway.forces.elastic.elastic_energy`.
         """
-        return _elastic.elastic_energy(self, position)
+        return _elastic.elastic_energy(self, position, work=work)
 
     # -- stiffness -----------------------------------------------------------------------------
 
-    def _stiffness_pattern(self):
-        return _elastic.stiffness_pattern(self)
-
     def stiffness_matrix(self, position: np.ndarray | None = None, *, reading: ModelReading | None = None,
-                         axial: bool = True) -> sp.csr_matrix:
+                         axial: bool = True, work: "ModelWorkspace | None" = None) -> sp.csr_matrix:
         """Tangent stiffness ``K = -d(internal_force)/dx`` [N/m], sparse (3N, 3N), CSR.
 
         Delegates to :func:`sway.forces.elastic.stiffness_matrix`.
         """
-        return _elastic.stiffness_matrix(self, position, reading=reading, axial=axial)
+        return _elastic.stiffness_matrix(self, position, reading=reading, axial=axial, work=work)
 
     def stiffness_blocks(self, position: np.ndarray | None = None, *, reading: ModelReading | None = None,
-                         axial: bool = True):
+                         axial: bool = True, work: "ModelWorkspace | None" = None):
         """The stiffness with the twist angles kept as unknowns: ``(K_xx, K_xt, K_tt)``.
 
         Delegates to :func:`sway.forces.elastic.stiffness_blocks`.
         """
-        return _elastic.stiffness_blocks(self, position, reading=reading, axial=axial)
-
-    def _twist_pattern(self):
-        return _elastic.twist_pattern(self)
+        return _elastic.stiffness_blocks(self, position, reading=reading, axial=axial, work=work)
 
     def max_eigenvalue_estimate(self, *, iterations: int = 60, rng: np.random.Generator | int | None = 0) -> float:
         """Largest |eigenvalue| of M^-1 K at rest (omega_max^2 [1/s^2]) by power iteration, +5 % margin.
@@ -619,8 +629,8 @@ def _segment_silhouette(tree: NodeTree) -> np.ndarray:
 def _rest_directions(model_like: "SwayModel", x_star: np.ndarray):
     """Rest unit directions of every pair from the stress-free shape, computed by the very code the
     force uses (the link unit table), so that at rest the current and rest directions agree bitwise."""
-    _elastic.link_units(model_like, x_star)
-    w = model_like._work
+    w = model_like.new_workspace()
+    _elastic.link_units(model_like, x_star, w)
     unit = w["unit"]
     return unit[:, w["ia"]].T.copy(), unit[:, w["ib"]].T.copy()
 

@@ -55,12 +55,8 @@ def _plain(value: Any) -> Any:
 
 
 def _model_settings(model: Any) -> dict:
-    out = {}
-    for key in ("reading", "axial", "gravity", "axial_softening", "inextensible"):
-        if hasattr(model, key):
-            out[key] = _plain(getattr(model, key))
-    out["node_count"] = int(model.node_count)
-    return out
+    return {"reading": _plain(model.reading), "axial": _plain(model.axial), "gravity": _plain(model.gravity),
+            "node_count": int(model.node_count)}
 
 
 def _new_state(time: float, position: np.ndarray, velocity: np.ndarray) -> Any:
@@ -286,7 +282,7 @@ def simulate(
         "duration": duration,
         "wind": _plain(wind.to_dict()) if hasattr(wind, "to_dict") else str(wind),
         "wind_description": wind.describe() if hasattr(wind, "describe") else str(wind),
-        "material": _plain(getattr(model, "material", None)),
+        "material": _plain(model.material),
         "wind_sampling": wind_sampling,
         "contact": contact_note,
         "max_stretch_limit": max_stretch_limit if math.isfinite(max_stretch_limit) else None,
@@ -300,7 +296,7 @@ def simulate(
     frames = np.empty((frame_total, n, 3))
     frames[0] = pos0
     stretch_of = _stretch_function(model)
-    max_stretch = float(model.max_stretch(pos0)) if hasattr(model, "max_stretch") else 0.0
+    max_stretch = float(model.max_stretch(pos0))
     report = _crossing_report(model, frame_total, getattr(contact_force, "capsules", None)) if crossing_report else None
     if report is not None:
         report.record(0, t_start, pos0)
@@ -397,7 +393,7 @@ def _contact_force(model: Any, integ: Any, contact: Any) -> tuple[Any, str]:
     from growth.nodes import NodeTree
     from sway.forces.contact import BranchContact
 
-    if not isinstance(getattr(model, "node_tree", None), NodeTree):
+    if not isinstance(model.node_tree, NodeTree):
         return None, "off (the model has no NodeTree)"
 
     if any(isinstance(f, BranchContact) for f in (getattr(integ, "forces", ()) or ())):
@@ -437,7 +433,7 @@ def _tell_contact_step(forces: tuple, integ: Any, h: float) -> None:
 def _crossing_report(model: Any, frame_total: int, capsules: Any = None) -> Any:
     """The per-frame branch-crossing report of a run (``sway.contact``; on the contact's capsules
     when given), None for a model without a NodeTree."""
-    tree = getattr(model, "node_tree", None)
+    tree = model.node_tree
     from growth.nodes import NodeTree
 
     if not isinstance(tree, NodeTree):
@@ -447,7 +443,7 @@ def _crossing_report(model: Any, frame_total: int, capsules: Any = None) -> Any:
     if capsules is None:  # the pairs left out are those a default contact leaves out (within its skin at rest)
         from sway.forces.contact import DEFAULT_SKIN
 
-        capsules = BranchCapsules(tree, rest_position=getattr(model, "rest_position", None),
+        capsules = BranchCapsules(tree, rest_position=model.rest_position,
                                   rest_clearance=0.5 * DEFAULT_SKIN)
     return CrossingReport(capsules, frame_total)
 
@@ -488,10 +484,9 @@ def _advice(model: Any, integ: Any, h: float, stretched: bool, *, stretched_only
                     f"{' in implicit_options' if name == 'auto' else ''})")
     else:
         tips.append(f"a smaller step dt (this run used {h:.3g} s) or the implicit integrator (integrator='implicit')")
-    reading = getattr(model, "reading", None)
-    if reading is not None and str(getattr(reading, "value", reading)).lower() == "literal":
+    if str(getattr(model.reading, "value", model.reading)).lower() == "literal":
         tips.append("the balanced model reading (reading='balanced'; the literal reading is unstable at rest)")
-    axial = str(getattr(getattr(model, "axial", None), "value", getattr(model, "axial", None))).lower()
+    axial = str(getattr(model.axial, "value", model.axial)).lower()
     if axial == "physical" and getattr(integ, "explicit", False) and not stretched_only:
         tips.append("the softened axial stiffness (build_model(axial='softened')), whose explicit step is set by "
                     "bending (its segments stretch)")

@@ -177,10 +177,11 @@ def static_equilibrium(
     if loads.forces:
         scale = max(scale, float(np.abs(loads.force(x)).max()))
     goal = tolerance * scale
+    work = model.new_workspace()  # this solve's own scratch
 
     def residual(pos: np.ndarray, fraction: float) -> np.ndarray:
         with np.errstate(all="ignore"):
-            f = model.internal_force(pos) + fraction * loads.force(pos)
+            f = model.internal_force(pos, work=work) + fraction * loads.force(pos)
         return f.reshape(-1)[free]
 
     iterations = 0
@@ -194,7 +195,7 @@ def static_equilibrium(
         target = min(1.0, fraction_done + step)
         x_try = x.copy()
         ok, its, r_norm_try, why = _newton(model, loads, x_try, target, residual, free, goal,
-                                           min(max_iterations - iterations, increment_iterations))
+                                           min(max_iterations - iterations, increment_iterations), work)
         iterations += its
         if ok:
             x = x_try
@@ -208,7 +209,7 @@ def static_equilibrium(
         step *= 0.5
         if increments + math.ceil((1.0 - fraction_done) / step) > max_increments:
             break
-    stretch = float(model.max_stretch(x)) if hasattr(model, "max_stretch") else 0.0
+    stretch = float(model.max_stretch(x))
     if fraction_done >= 1.0:
         return StaticResult(StaticStatus.OK, "", x, iterations, r_norm, 1.0, stretch, increments, history)
     message = (f"static_equilibrium did not converge: carried {100 * fraction_done:.3g} % of the load after "
@@ -220,11 +221,10 @@ def static_equilibrium(
                         increments, history)
 
 
-def _potential(model: Any, free: np.ndarray):
+def _potential(model: Any, free: np.ndarray, work: Any):
     """``Pi(x) = E_elastic(x) - (m g + balance) . x - f_load(x_base) . (x - x_base)`` on the free dofs
     (the load's work linearised at the step's base, exact for dead loads), or None without a potential."""
-    reading = getattr(getattr(model, "reading", None), "value", getattr(model, "reading", None))
-    if reading != "balanced" or not callable(getattr(model, "elastic_energy", None)):
+    if getattr(model.reading, "value", model.reading) != "balanced":
         return None
     const = (np.asarray(model.node_mass)[:, None] * np.asarray(model.gravity)[None, :]
              + np.asarray(model.node_balance_force)).reshape(-1)[free]
@@ -232,15 +232,15 @@ def _potential(model: Any, free: np.ndarray):
     def pi(x: np.ndarray, x_base: np.ndarray, f_load: np.ndarray) -> float:
         with np.errstate(all="ignore"):
             xf = x.reshape(-1)[free]
-            return float(model.elastic_energy(x) - const @ xf - f_load @ (xf - x_base.reshape(-1)[free]))
+            return float(model.elastic_energy(x, work=work) - const @ xf - f_load @ (xf - x_base.reshape(-1)[free]))
 
     return pi
 
 
 def _newton(model: Any, loads: _Load, x: np.ndarray, fraction: float, residual, free: np.ndarray, goal: float,
-            budget: int) -> tuple[bool, int, float, str]:
+            budget: int, work: Any) -> tuple[bool, int, float, str]:
     """Newton with a backtracking line search at one load fraction, in place on ``x``."""
-    potential = _potential(model, free)
+    potential = _potential(model, free, work)
     flat = x.reshape(-1)
     step_floor = 1e-11 * (1.0 + float(np.abs(x).max()))
     r = residual(x, fraction)
@@ -250,7 +250,7 @@ def _newton(model: Any, loads: _Load, x: np.ndarray, fraction: float, residual, 
             return False, it - 1, math.inf, "non-finite forces"
         if float(np.abs(r).max()) <= goal:
             return True, it - 1, float(np.abs(r).max()), ""
-        k = sp.csr_matrix(model.stiffness_matrix(x))
+        k = sp.csr_matrix(model.stiffness_matrix(x, work=work))
         jl = loads.jacobian(x)
         if jl is not None:
             k = k - fraction * sp.csr_matrix(jl)

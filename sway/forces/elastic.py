@@ -222,7 +222,7 @@ def pair_energy(d_a, d_b, a0, c0, alpha, k1, k2):
 
 
 def prepare_elastic(model) -> None:
-    """Index arrays and work buffers of the elastic force, built once (the model's arrays stay read-only)."""
+    """Index arrays and constants of the elastic force, built once into ``model._derived``."""
     n = model.node_count
     v = model.virtual_position.shape[0]
     p = model.pair_count
@@ -268,7 +268,7 @@ def prepare_elastic(model) -> None:
     keep[keep] &= ~model.node_fixed[rows[keep]]
     scatter = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, blocks * p + n - 1))
     scatter.sum_duplicates()
-    w = model._work
+    w = model._derived
     w["scatter"] = scatter
     # one matvec for the three components: block diagonal over (x | y | z) of the columns
     # rows reordered node-major (3 node + c), so the product is the (N, 3) force array itmodel
@@ -289,13 +289,26 @@ def prepare_elastic(model) -> None:
     w["c0"] = np.ascontiguousarray(model.pair_rest_b.T)
     w["alpha"] = _dot(w["a0"], w["c0"])
     w["two_alpha"] = 2.0 * w["alpha"]
-    w["la"] = np.empty(p)
-    w["lb"] = np.empty(p)
-    w["pair_scratch"] = np.empty((12, p))
     w["k1"] = np.ascontiguousarray(model.pair_stiffness[:, 0])
     w["k2"] = np.ascontiguousarray(model.pair_stiffness[:, 1])
     w["seg_k"] = np.ascontiguousarray(model.segment_stiffness[1:])
     w["seg_l0"] = np.ascontiguousarray(model.segment_rest_length[1:])
+    w["pair_blocks"] = blocks
+    const = model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
+    const[model.node_fixed] = 0.0
+    w["const"] = const
+
+
+def elastic_buffers(model, w: dict) -> None:
+    """The scratch of the elastic force, into a workspace ``w`` (one per caller, see ``new_workspace``)."""
+    n = model.node_count
+    v = model.virtual_position.shape[0]
+    p = model.pair_count
+    s = n - 1 + v
+    blocks = w["pair_blocks"]
+    w["la"] = np.empty(p)
+    w["lb"] = np.empty(p)
+    w["pair_scratch"] = np.empty((12, p))
     ext = np.empty((n + v, 3))
     ext[n:] = model.virtual_position
     w["ext"] = ext
@@ -310,19 +323,19 @@ def prepare_elastic(model) -> None:
     w["coef"] = np.empty((2, 4, p))
     w["gram"] = np.empty((5, p))  # a.u, a.a0, a.c0 | u.a0, u.c0
     w["col"] = np.empty((3, blocks * p + n - 1))
-    w["pair_blocks"] = blocks
     # (2, 3, P) view of the pair columns: [r, c] -> col[c, r P : (r + 1) P]
     w["col_pairs"] = w["col"][:, : 2 * p].reshape(3, 2, p).transpose(1, 0, 2)
     w["tmp"] = np.empty(max(p, n - 1))
-    const = model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
-    const[model.node_fixed] = 0.0
-    w["const"] = const
 
 
-def link_units(model, position: np.ndarray) -> None:
-    """Fill the work buffers: link vectors, lengths and the +/- unit table (few numpy calls: the
+def workspace(model, work: dict | None) -> dict:
+    """``work``, or a private temporary workspace of ``model`` when None."""
+    return model.new_workspace() if work is None else work
+
+
+def link_units(model, position: np.ndarray, w: dict) -> None:
+    """Fill the workspace ``w``: link vectors, lengths and the +/- unit table (few numpy calls: the
     per-component index arrays are concatenated so that one ``take`` gathers all three)."""
-    w = model._work
     n = model.node_count
     w["link_serial"] = w.get("link_serial", 0) + 1
     ext, link, unit, length = w["ext"], w["link"], w["unit"], w["length"]
@@ -341,13 +354,17 @@ def link_units(model, position: np.ndarray) -> None:
     np.negative(unit[:, :s], out=unit[:, s:])
 
 
-def elastic_force(model, position: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
-    """Distance + direction forces only (no gravity, no balance force) [N], shape (N, 3)."""
+def elastic_force(model, position: np.ndarray, *, out: np.ndarray | None = None,
+                  work: dict | None = None) -> np.ndarray:
+    """Distance + direction forces only (no gravity, no balance force) [N], shape (N, 3).
+
+    ``work``: the caller's workspace (``model.new_workspace()``); None uses a private temporary one.
+    """
     position = model._check_position(position)
-    w = model._work
+    w = workspace(model, work)
     n = model.node_count
     p = model.pair_count
-    link_units(model, position)
+    link_units(model, position, w)
     unit, length, col = w["unit"], w["length"], w["col"]
     basis = w["basis"]  # (4, 3, P): a, u, a0, c0
     unit.reshape(-1).take(w["iab3"], out=basis[:2].reshape(-1))  # a and u in one gather
@@ -369,7 +386,7 @@ def elastic_force(model, position: np.ndarray, *, out: np.ndarray | None = None)
     # F_a, F_b = coefficients . basis, written straight into the scatter columns
     np.einsum("rjp,jcp->rcp", coef, basis, out=w["col_pairs"])
     if model.torsion:
-        torsion_into(model, basis[0], basis[1], la, lb, w["col_pairs"])
+        torsion_into(model, basis[0], basis[1], la, lb, w["col_pairs"], w)
     blocks = w["pair_blocks"]
     if blocks == 3:  # the pivot's reaction -(F_a + F_b), scattered with -1
         np.add(col[:, :p], col[:, p:2 * p], out=col[:, 2 * p:3 * p])
@@ -386,15 +403,19 @@ def elastic_force(model, position: np.ndarray, *, out: np.ndarray | None = None)
     return out
 
 
-def internal_force(model, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+def internal_force(model, position: np.ndarray, out: np.ndarray | None = None, *,
+                   work: dict | None = None) -> np.ndarray:
     """Elastic forces + gravity + balance force [N], shape (N, 3); zero rows on fixed nodes.
 
     Args:
         position: node positions [m], shape (N, 3).
         out: optional (N, 3) float64 array to write into (avoids an allocation).
+        work: the caller's workspace (``model.new_workspace()``); its segment vectors are left at
+            ``position`` (for ``velocity_force(..., reuse_links=True, work=work)``). None: a private
+            temporary one.
     """
-    out = elastic_force(model, position, out=out)
-    out += model._work["const"]
+    out = elastic_force(model, position, out=out, work=work)
+    out += model._derived["const"]
     return out
 
 
@@ -409,17 +430,17 @@ def pair_relative(model, position: np.ndarray, dtype=np.float64):
     return ext[:, pair[:, 0]] - pk, ext[:, pair[:, 2]] - pk, ext
 
 
-def elastic_energy(model, position: np.ndarray) -> float:
+def elastic_energy(model, position: np.ndarray, *, work: dict | None = None) -> float:
     """Elastic energy of the balanced terms [J] (the potential of the balanced reading)."""
     position = model._check_position(position)
-    w = model._work
+    w = workspace(model, work) if model.torsion else model._derived
     d_a, d_b, ext = pair_relative(model, position)
     e_dir = pair_energy(d_a, d_b, w["a0"], w["c0"], w["alpha"], w["k1"], w["k2"]).sum()
     if model.torsion:
         la = np.sqrt(_dot(d_a, d_a))
         lb = np.sqrt(_dot(d_b, d_b))
         _, g1, g2, psi = torsion_scalars(d_a / la, d_b / lb, w["a0"], w["c0"], w["alpha"])
-        phi = twist_solve(model, g1, g2, psi, lb)
+        phi = twist_solve(model, g1, g2, psi, lb, w)
         e_dir += torsion_energy(d_a, d_b, w["a0"], w["c0"], w["alpha"], w["k1"], w["tw_kt"],
                                 phi[w["tw_k"]], phi[w["tw_b"]]).sum()
     d = ext[:, 1:model.node_count] - ext[:, model.node_tree.node_parent[1:]]
@@ -429,8 +450,9 @@ def elastic_energy(model, position: np.ndarray) -> float:
 
 
 def stiffness_pattern(model):
-    """Row/column of every stiffness entry the assembly produces, and its place in the CSR."""
-    w = model._work
+    """Row/column of every stiffness entry the assembly produces, and its place in the CSR (cached in
+    ``model._derived``: a constant of the model, the same whoever builds it first)."""
+    w = model._derived
     if "k_pattern" in w:
         return w["k_pattern"]
     n = model.node_count
@@ -470,7 +492,7 @@ def stiffness_pattern(model):
 
 
 def stiffness_matrix(model, position: np.ndarray | None = None, *, reading: ModelReading | None = None,
-                     axial: bool = True) -> sp.csr_matrix:
+                     axial: bool = True, work: dict | None = None) -> sp.csr_matrix:
     """Tangent stiffness ``K = -d(internal_force)/dx`` [N/m], sparse (3N, 3N), CSR.
 
     Exact to round-off: segment terms analytically, direction terms by the complex-step
@@ -487,7 +509,7 @@ def stiffness_matrix(model, position: np.ndarray | None = None, *, reading: Mode
         axial: include the segments' distance (axial) springs; False leaves them out, e.g. for
             the bending-limited stable step of an inextensible model (lengths are a constraint).
     """
-    k_xx, k_xt, k_tt = stiffness_blocks(model, position, reading=reading, axial=axial)
+    k_xx, k_xt, k_tt = stiffness_blocks(model, position, reading=reading, axial=axial, work=work)
     if k_xt is None or k_xt.nnz == 0:
         return k_xx
     # static condensation of the twist: K = K_xx - K_xt K_tt^-1 K_tx, on the rows K_xt touches
@@ -502,7 +524,7 @@ def stiffness_matrix(model, position: np.ndarray | None = None, *, reading: Mode
 
 
 def stiffness_blocks(model, position: np.ndarray | None = None, *, reading: ModelReading | None = None,
-                     axial: bool = True):
+                     axial: bool = True, work: dict | None = None):
     """The stiffness with the twist angles kept as unknowns: ``(K_xx, K_xt, K_tt)``.
 
     The energy's Hessian over positions ``x`` (3N) and the twist angles ``t`` (T, see
@@ -516,7 +538,7 @@ def stiffness_blocks(model, position: np.ndarray | None = None, *, reading: Mode
     reading = model.reading if reading is None else ModelReading(reading)
     literal = reading is ModelReading.LITERAL
     torsion = model.torsion and not literal
-    w = model._work
+    w = workspace(model, work) if torsion else model._derived
     n = model.node_count
     d_a, d_b, ext = pair_relative(model, position)
     h = 1e-30
@@ -525,7 +547,7 @@ def stiffness_blocks(model, position: np.ndarray | None = None, *, reading: Mode
         lb_r = np.sqrt(_dot(d_b, d_b))
         a_r, u_r = d_a / la_r, d_b / lb_r
         _, g1, g2, psi = torsion_scalars(a_r, u_r, w["a0"], w["c0"], w["alpha"])
-        phi = twist_solve(model, g1, g2, psi, lb_r).copy()
+        phi = twist_solve(model, g1, g2, psi, lb_r, w).copy()
         phi_k, phi_b = phi[w["tw_k"]], phi[w["tw_b"]]
         kernels = compiled_kernels()
         if kernels is not None:
@@ -612,7 +634,7 @@ def stiffness_blocks(model, position: np.ndarray | None = None, *, reading: Mode
 
 def twist_pattern(model):
     """Cached CSR pattern of K_xt (entries in (slot, role, comp, pair) order) and CSC of K_tt."""
-    w = model._work
+    w = model._derived
     if "tw_pattern" in w:
         return w["tw_pattern"]
     n = model.node_count

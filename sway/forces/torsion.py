@@ -205,8 +205,8 @@ def tree_solve(diag: np.ndarray, off: np.ndarray, parent: np.ndarray, rhs: np.nd
 
 
 def prepare_twist(model) -> None:
-    """Index arrays of the twist solve: H's constant part, its tree structure (see sway.torsion)."""
-    w = model._work
+    """Index arrays of the twist solve, into ``model._derived``: H's constant part, its tree structure."""
+    w = model._derived
     t = model.twist_node.shape[0]
     tk = model.pair_twist[:, 0]
     tb = model.pair_twist[:, 1]
@@ -229,16 +229,21 @@ def prepare_twist(model) -> None:
         raise ValueError("SwayModel: twist unknowns must follow their parent's (nodes parents first)")
     w["tw_off"] = off
     w["tw_parent"] = par
-    w["tw_phi"] = np.zeros(t + 1)  # the last twist solve, with a 0 slot for "none"
+
+
+def twist_buffers(model, w: dict) -> None:
+    """The scratch of the twist solve, into a workspace ``w``."""
+    t = model.twist_node.shape[0]
     p = model.pair_count
+    w["tw_phi"] = np.zeros(t + 1)  # the last twist solve, with a 0 slot for "none"
     w["tw_g"] = np.empty((3, p))  # g1, g2, psi
     w["tw_pk"] = np.empty(p)
     w["tw_pb"] = np.empty(p)
 
 
-def twist_solve(model, g1, g2, psi, lb) -> np.ndarray:
-    """The twist angles [rad] minimising the energy at given pair scalars, (T + 1,) (last: 0)."""
-    w = model._work
+def twist_solve(model, g1, g2, psi, lb, w: dict) -> np.ndarray:
+    """The twist angles [rad] minimising the energy at given pair scalars, (T + 1,) (last: 0), in the
+    workspace ``w`` (the result is its buffer: copy it to keep it)."""
     t = model.twist_node.shape[0]
     tk, tb = w["tw_k"], w["tw_b"]
     klb2 = w["k1"] * lb * lb
@@ -252,13 +257,12 @@ def twist_solve(model, g1, g2, psi, lb) -> np.ndarray:
     return phi
 
 
-def torsion_into(model, a, u, la, lb, col_pairs) -> None:
+def torsion_into(model, a, u, la, lb, col_pairs, w: dict) -> None:
     """Add the torsion terms' forces on a and b at the energy-minimising twist to ``col_pairs``."""
-    w = model._work
     kernels = compiled_kernels()
     if kernels is None:  # pragma: no cover - numba is in the project's environment
         _, g1, g2, psi = torsion_scalars(a, u, w["a0"], w["c0"], w["alpha"])
-        phi = twist_solve(model, g1, g2, psi, lb)
+        phi = twist_solve(model, g1, g2, psi, lb, w)
         f_a, f_b, _, _ = torsion_forces(a, u, la, lb, w["a0"], w["c0"], w["alpha"], w["k1"], w["tw_kt"],
                                         phi[w["tw_k"]], phi[w["tw_b"]])
         col_pairs[0] += f_a
@@ -266,14 +270,14 @@ def torsion_into(model, a, u, la, lb, col_pairs) -> None:
         return
     g1, g2, psi = w["tw_g"]
     kernels.scalars(a, u, w["a0"], w["c0"], w["alpha"], g1, g2, psi)
-    phi = twist_solve(model, g1, g2, psi, lb)
+    phi = twist_solve(model, g1, g2, psi, lb, w)
     pk = phi.take(w["tw_k"], out=w["tw_pk"])
     pb = phi.take(w["tw_b"], out=w["tw_pb"])
     kernels.forces(a, u, la, lb, w["a0"], w["c0"], w["alpha"], w["k1"], w["tw_kt"], pk, pb,
                    col_pairs[0], col_pairs[1])
 
 
-def twist_angle(model, position: np.ndarray) -> np.ndarray:
+def twist_angle(model, position: np.ndarray, *, work: dict | None = None) -> np.ndarray:
     """The sections' twist angles [rad] that minimise the energy at ``position``, (N,).
 
     Node ``k``'s entry is the twist of its section frame about its segment's tangent, beyond the
@@ -286,10 +290,10 @@ def twist_angle(model, position: np.ndarray) -> np.ndarray:
     if not model.torsion:
         return out
     d_a, d_b, _ = pair_relative(model, position)
-    w = model._work
+    w = model.new_workspace() if work is None else work
     la = np.sqrt(_dot(d_a, d_a))
     lb = np.sqrt(_dot(d_b, d_b))
     _, g1, g2, psi = torsion_scalars(d_a / la, d_b / lb, w["a0"], w["c0"], w["alpha"])
-    phi = twist_solve(model, g1, g2, psi, lb)
+    phi = twist_solve(model, g1, g2, psi, lb, w)
     out[model.twist_node] = phi[:-1]
     return out

@@ -11,6 +11,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from sway.forces import check_forces, total_force
+from sway.interfaces import FORCE_MODEL_MEMBERS as _FORCE_MODEL_MEMBERS
+from sway.interfaces import ForceModel
 from sway.wind import Wind
 
 
@@ -45,7 +47,7 @@ def max_angular_frequency(model: Any, position: np.ndarray | None = None, *, axi
     free = _free_dofs(model)
     if free.size == 0:
         return 0.0
-    if getattr(model, "torsion", False) and free.size > 600:
+    if model.torsion and free.size > 600:
         return _max_angular_frequency_twist(model, position, free, kw)
     K = sp.csr_matrix(model.stiffness_matrix(**kw) if position is None else model.stiffness_matrix(position, **kw))
     mass = np.repeat(np.asarray(model.node_mass, dtype=np.float64), 3)[free]
@@ -92,8 +94,8 @@ def _max_angular_frequency_twist(model: Any, position: np.ndarray | None, free: 
 
 def _first_angular_frequency(model: Any) -> float:
     """omega_1 [rad/s]: the model's own estimate (``first_frequency``) or shift-invert Lanczos."""
-    w1 = getattr(model, "first_frequency", None)
-    if w1 is not None and math.isfinite(w1) and w1 > 0:
+    w1 = model.first_frequency
+    if math.isfinite(w1) and w1 > 0:
         return float(w1)
     free = _free_dofs(model)
     K = sp.csr_matrix(model.stiffness_matrix())[free][:, free]
@@ -109,9 +111,9 @@ def _first_angular_frequency(model: Any) -> float:
 
 
 def _check_model(model: Any) -> None:
-    needed = ("node_count", "node_mass", "node_fixed", "internal_force", "drag_force", "stiffness_matrix")
-    missing = [n for n in needed if not hasattr(model, n)]
-    if missing:
+    """Refuse an object that is not a :class:`~sway.interfaces.ForceModel` (naming what it lacks)."""
+    if not isinstance(model, ForceModel):
+        missing = [n for n in _FORCE_MODEL_MEMBERS if not hasattr(model, n)]
         raise TypeError(f"integrator model must be a SwayModel (lacks {', '.join(missing)}), got {type(model).__name__}")
 
 
@@ -120,7 +122,9 @@ class Integrator:
 
     The total force on the nodes is ``model.internal_force(x) + model.damping_force(v) +
     model.drag_force(x, v, wind.velocity(t, x))``; fixed nodes never move (their inverse mass is 0
-    and their velocity is held at 0).
+    and their velocity is held at 0). The model is a :class:`~sway.interfaces.ForceModel`; every
+    integrator owns the workspace of its force evaluations (``self._work``, from
+    ``model.new_workspace()``), so integrators sharing a model never disturb each other.
 
     Inextensible models (``model.axial`` is ``"inextensible"``): every method ends each step by
     projecting the new positions onto the grown segment lengths (``model.project_lengths``, follow
@@ -148,7 +152,7 @@ class Integrator:
     #: True for methods with a step limit (explicit); False for unconditionally stable ones.
     explicit: bool = True
 
-    def __init__(self, model: Any, *, safety: float = 0.8, forces: Any = None) -> None:
+    def __init__(self, model: ForceModel, *, safety: float = 0.8, forces: Any = None) -> None:
         _check_model(model)
         if isinstance(safety, bool) or not isinstance(safety, (int, float)) or not (0.0 < safety <= 1.0):
             raise ValueError(f"{type(self).__name__} safety must be in (0, 1], got {safety!r}")
@@ -165,13 +169,11 @@ class Integrator:
         self._inv_mass = np.repeat(np.where(fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))[:, None], 3, axis=1)
         self._mass3 = np.repeat(mass, 3)
         self._omega_max: float | None = None
-        self._has_damping = hasattr(model, "damping_force")
-        self._node_damping = np.asarray(getattr(model, "node_damping", np.zeros(n)), dtype=np.float64)
-        axial = getattr(model, "axial", None)
+        #: this integrator's own scratch for the model's force evaluations
+        self._work = model.new_workspace()
         #: True when the model's axial mode is "inextensible": every step ends with
         #: ``model.project_lengths`` and a velocity consistent with the projected positions.
-        self.inextensible = (str(getattr(axial, "value", axial)).lower() == "inextensible"
-                             and callable(getattr(model, "project_lengths", None)))
+        self.inextensible = str(getattr(model.axial, "value", model.axial)).lower() == "inextensible"
         #: extra node forces (:mod:`sway.forces`), summed into every force evaluation
         self.forces: tuple = check_forces(forces, n)
 
@@ -189,22 +191,14 @@ class Integrator:
 
     def _velocity_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray, *,
                         reuse_links: bool = False) -> np.ndarray:
-        """Damping + drag [N], (N, 3). ``reuse_links``: the model's last force evaluation was at
-        ``position`` (a SwayModel then skips recomputing the segment tangents)."""
-        fused = getattr(self.model, "velocity_force", None)
-        if fused is not None:
-            return fused(position, velocity, wind_velocity, reuse_links=reuse_links)
-        f = self.model.drag_force(position, velocity, wind_velocity)
-        if self._has_damping:
-            f = f + self.model.damping_force(velocity)
-        else:
-            f = f - self._node_damping[:, None] * velocity
-        return f
+        """Damping + drag [N], (N, 3). ``reuse_links``: this integrator's last force evaluation (in
+        its own workspace) was at ``position``, so the segment tangents are not recomputed."""
+        return self.model.velocity_force(position, velocity, wind_velocity, reuse_links=reuse_links, work=self._work)
 
     def _force(self, time: float, position: np.ndarray, velocity: np.ndarray, wind: Wind) -> np.ndarray:
         """Total force [N], (N, 3), with the wind sampled at (time, position)."""
         w = wind.velocity(time, position)
-        f = self.model.internal_force(position)
+        f = self.model.internal_force(position, work=self._work)
         f += self._velocity_force(position, velocity, w, reuse_links=True)
         return self._add_forces(f, time, position, velocity)
 

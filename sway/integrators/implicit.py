@@ -155,16 +155,15 @@ class IntegratorImplicit(Integrator):
         self.max_step_rotation = None if max_step_rotation is None else float(max_step_rotation)
         # squared chord |u1 - u0|^2 = (2 sin(theta / 2))^2 of the largest rotation accepted
         self._chord_limit = None if max_step_rotation is None else (2.0 * math.sin(0.5 * max_step_rotation)) ** 2
-        tree = getattr(model, "node_tree", None)
-        parent = np.asarray(getattr(tree, "node_parent", np.zeros(0)), dtype=np.int64)
+        tree = model.node_tree
+        parent = np.asarray(tree.node_parent, dtype=np.int64)
         self._seg_parent = np.ascontiguousarray(parent[1:]) if parent.size > 1 else np.zeros(0, dtype=np.int64)
         if max_step_stretch is not None and (isinstance(max_step_stretch, bool) or not isinstance(
                 max_step_stretch, (int, float)) or not (max_step_stretch > 0 and math.isfinite(max_step_stretch))):
             raise ValueError(f"IntegratorImplicit max_step_stretch must be None or a number > 0, got {max_step_stretch!r}")
         self.max_step_stretch = None if max_step_stretch is None else float(max_step_stretch)
-        seg_len = getattr(tree, "segment_length", None)
-        self._seg_length = (np.ascontiguousarray(np.asarray(seg_len, dtype=np.float64)[1:]) if seg_len is not None
-                            and self._seg_parent.size else np.zeros(0))
+        self._seg_length = (np.ascontiguousarray(np.asarray(tree.segment_length, dtype=np.float64)[1:])
+                            if self._seg_parent.size else np.zeros(0))
         # the residual's scale for the acceptance floor: a gravity impulse per unit a, mass-weighted
         self._residual_scale = 9.81 * math.sqrt(float(np.sum(mass[~np.asarray(model.node_fixed, dtype=bool)])) or 1.0)
 
@@ -206,12 +205,12 @@ class IntegratorImplicit(Integrator):
         self._force_jacobian = (total_jacobian(self.forces, float(t), x, v) if self.forces and t is not None
                                 else (None, None))
         self._twist = None
-        if getattr(self.model, "torsion", False):
+        if self.model.torsion:
             # the twist stays a zero-mass unknown of the Newton system (the condensed K is dense)
-            K, k_xt, k_tt = self.model.stiffness_blocks(x)
+            K, k_xt, k_tt = self.model.stiffness_blocks(x, work=self._work)
             self._twist = (sp.csr_matrix(k_xt)[self._dof_order], sp.csc_matrix(k_tt))
         else:
-            K = self.model.stiffness_matrix(x)
+            K = self.model.stiffness_matrix(x, work=self._work)
         K = K if getattr(K, "format", None) == "csr" else sp.csr_matrix(K)
         if not K.has_sorted_indices:
             K = K.sorted_indices()
@@ -389,7 +388,8 @@ class IntegratorImplicit(Integrator):
             X = x0 + a * v0
             V = v0
             w = wind.velocity(t0 + 0.5 * h, x0)  # midpoint forcing for both ends (second order)
-            G = a * self._add_forces(self.model.internal_force(x0) + self._velocity_force(x0, v0, w), t0, x0, v0)
+            G = a * self._add_forces(self.model.internal_force(x0, work=self._work) + self._velocity_force(x0, v0, w),
+                                     t0, x0, v0)
         elif use_bdf2:
             a = 2.0 * h / 3.0
             X = (4.0 * x0 - hist[2]) / 3.0
@@ -413,7 +413,7 @@ class IntegratorImplicit(Integrator):
         norm0 = norm = math.inf
         for it in range(self.newton_iterations + 1):
             x1 = X + a * v1
-            f1 = self.model.internal_force(x1) + self._velocity_force(x1, v1, w)
+            f1 = self.model.internal_force(x1, work=self._work) + self._velocity_force(x1, v1, w)
             res = mass * (v1 - V) - a * self._add_forces(f1, t0 + h, x1, v1)
             if G is not None:
                 res -= G

@@ -56,7 +56,8 @@ import scipy.sparse.linalg
 
 from sway.integrators.oscillators import ModalOscillators
 from sway.forces import check_forces, total_force
-from sway.forces.drag import drag_parts as _drag_parts
+from sway.forces.drag import NodeDrag as _NodeDrag
+from sway.forces.drag import StepVectorDrag as _SmallNodeDrag
 from sway.wind import WindCalm, WindTurbulent
 
 __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
@@ -99,7 +100,7 @@ def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.nd
     """
     n = int(model.node_count)
     twist = None
-    if getattr(model, "torsion", False):
+    if model.torsion:
         k, k_xt, k_tt = model.stiffness_blocks()
         k = scipy.sparse.csr_matrix(k)
         free_node = ~np.asarray(model.node_fixed, dtype=bool)
@@ -114,7 +115,7 @@ def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.nd
     scale = abs(kf).max()
     asym = abs(kf - kf.T).max() / scale if scale > 0 else 0.0
     if not asym < 1e-7:
-        reading = getattr(model, "reading", None)
+        reading = model.reading
         raise ValueError(
             f"the modal method needs a symmetric rest stiffness, but this model's is asymmetric "
             f"(max |K - K^T| / max |K| = {asym:.3g}, reading {getattr(reading, 'value', reading)!r}); the "
@@ -440,6 +441,7 @@ class IntegratorModal:
         if dt is not None and not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         self.model = model
+        self._work = model.new_workspace()  # this integrator's own scratch
         self.dt = dt
         self.keep_lengths = bool(keep_lengths)
         self._setup_lengths(model)
@@ -557,10 +559,10 @@ class IntegratorModal:
         q = np.zeros(modes.mode_count)
         qd = np.zeros(modes.mode_count)
         peak = np.zeros(modes.mode_count)
-        f0 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(0.0, self._rest)).reshape(-1) + self._rest_force)
+        f0 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(0.0, self._rest), work=self._work).reshape(-1) + self._rest_force)
         for i in range(steps):
             t1 = (i + 1) * h
-            f1 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(t1, self._rest)).reshape(-1) + self._rest_force)
+            f1 = phi @ (self.model.drag_force(self._rest, zero, wind.velocity(t1, self._rest), work=self._work).reshape(-1) + self._rest_force)
             q, qd = osc.step(q, qd, f0, f1, h)
             np.maximum(peak, np.abs(q), out=peak)
             f0 = f1
@@ -824,182 +826,6 @@ class IntegratorModal:
         np.copyto(last[1], state_out.velocity)
         last[2][:, 0] = q
         last[2][:, 1] = qd
-
-
-class _NodeDrag:
-    """``model.drag_force`` for one or two winds at one state, without argument checks (hot path).
-
-    The same arithmetic as :meth:`sway.model.SwayModel.drag_force` (cross-flow area from the
-    current segment tangents, half of each segment's silhouette to each end node, isotropic rider
-    and leaf parts, zero on fixed nodes), computed once for the tangents and batched over the
-    winds; each segment's child-end and parent-end shares are gathered and scattered together.
-    Equal to the model to round-off (tests hold it to 1e-12).
-    """
-
-    def __init__(self, model: Any) -> None:
-        n = int(model.node_count)
-        self.n = n
-        half, iso = _drag_parts(model.node_tree, model.material)
-        self.half = half
-        self.iso = iso
-        self.scale = np.where(np.asarray(model.node_fixed, dtype=bool), 0.0, 0.5 * model.material.air_density)
-        parent = np.ascontiguousarray(np.asarray(model.node_tree.node_parent)[1:], dtype=np.int64)
-        self.parent = parent
-        seg = np.arange(n - 1)
-        # both ends of every segment: child end (node s + 1) first, then parent end
-        self.ends = np.concatenate([seg + 1, parent])
-        scatter = scipy.sparse.csr_matrix((np.ones(2 * (n - 1)), (self.ends, np.arange(2 * (n - 1)))),
-                                          shape=(n, 2 * (n - 1)))
-        small = n <= 64
-        self.scatter_dense = scatter.toarray().T.copy() if small else None  # (2 (N - 1), N)
-        self.scatter = scatter
-        diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
-        diff[seg, seg + 1] = 1.0
-        diff[seg, parent] -= 1.0
-        self.diff = diff if small else None
-        self.rel = np.empty((2, n, 3))
-        self.out = np.empty((2, n, 3))
-
-    def __call__(self, x: np.ndarray, v: np.ndarray, w0: np.ndarray | None, w1: np.ndarray | None = None) -> np.ndarray:
-        """Drag [N] at positions ``x`` and velocities ``v`` (N, 3) in wind ``w0`` (and ``w1``).
-
-        Returns (N, 3) for one wind (``w0`` None means still air), (2, N, 3) for two; the result
-        is a work buffer, valid until the next call.
-        """
-        if w1 is None:
-            rel = self.rel[:1]
-            if w0 is None:
-                np.negative(v, out=rel[0])
-            else:
-                np.subtract(w0, v, out=rel[0])
-        else:
-            rel = self.rel
-            np.subtract(w0, v, out=rel[0])
-            np.subtract(w1, v, out=rel[1])
-        speed2 = np.einsum("bnc,bnc->bn", rel, rel)
-        coef = np.sqrt(speed2)
-        coef *= self.iso
-        if self.n > 1:
-            link = self.diff @ x if self.diff is not None else x[1:] - x.take(self.parent, axis=0)
-            length = np.sqrt(np.einsum("ij,ij->i", link, link))
-            unit = link / length[:, None]
-            b = rel.shape[0]
-            m = unit.shape[0]
-            # |u| |sin theta| = sqrt(|u|^2 - (t.u)^2) at both ends of every segment
-            tu = np.einsum("bsnc,nc->bsn", rel.take(self.ends, axis=1).reshape(b, 2, m, 3), unit)
-            c2 = speed2.take(self.ends, axis=1).reshape(b, 2, m)
-            c2 -= tu * tu
-            np.maximum(c2, 0.0, out=c2)
-            np.sqrt(c2, out=c2)
-            c2 *= self.half
-            c2 = c2.reshape(b, 2 * m)
-            if self.scatter_dense is not None:
-                coef += c2 @ self.scatter_dense
-            else:
-                coef += (self.scatter @ c2.T).T
-        coef *= self.scale
-        out = self.out[: rel.shape[0]]
-        np.multiply(rel, coef[:, :, None], out=out)
-        return out[0] if w1 is None else out
-
-
-class _SmallNodeDrag:
-    """The drag of :class:`_NodeDrag` for small trees, as a few dense products on the step's vector.
-
-    The step works on one vector ``y = [u, v, e, w_1 .. w_b, f_1 .. f_b]`` (displacements,
-    velocities, the 3 x 3 identity ``e`` that carries constants, the winds at the nodes, then the
-    drags to fill in), all (N, 3) blocks. Two products of its first blocks give, row by row,
-    ``[l; l; u_end; u_node]`` and ``[l; l_rep; u_end; u_node]`` (segment links ``l = diff (rest +
-    u)``, the relative flow ``u = w - v`` at both ends of every segment and at every node), so one
-    elementwise product and a sum give ``|l|^2``, ``l . u_end``, ``|u_end|^2`` and ``|u_node|^2``;
-    the cross-flow terms ``|u|^2 - (l.u)^2 / |l|^2`` are formed in place and a last product with
-    the drag weights (isotropic part, half silhouettes scattered to both end nodes, ``0.5 rho_air``,
-    zero on fixed nodes) gives every node's drag coefficient. Equal to
-    :meth:`sway.model.SwayModel.drag_force` to round-off (winds ``b`` = 0 means still air).
-    """
-
-    def __init__(self, model: Any, winds: int) -> None:
-        n = int(model.node_count)
-        m = n - 1
-        b = max(winds, 1)  # flows (still air is one flow, -v)
-        self.n, self.m, self.b = n, m, b
-        half, iso = _drag_parts(model.node_tree, model.material)
-        scale = np.where(np.asarray(model.node_fixed, dtype=bool), 0.0, 0.5 * model.material.air_density)
-        parent = np.asarray(model.node_tree.node_parent)[1:].astype(np.int64)
-        rest = np.asarray(model.rest_position, dtype=float)
-        seg = np.arange(m)
-        ends = np.concatenate([seg + 1, parent])  # child end, then parent end, of every segment
-        rows = 4 * b * m + b * n + m  # [l | l . u_end (2bm) | u_end^2 (2bm) | u_node^2 (bn)] after products
-        src = 2 * n + 3 + winds * n  # blocks u, v, e, w_j (rows of 3)
-        self.src_rows = src
-        ri, ci, vi = [], [], []  # COO entries of the stacked gathers [g1; g2]
-
-        def put(r, c, val):
-            ri.append(np.asarray(r, dtype=np.int64).reshape(-1))
-            ci.append(np.asarray(c, dtype=np.int64).reshape(-1))
-            vi.append(np.broadcast_to(np.asarray(val, dtype=float), np.shape(r)).reshape(-1))
-
-        link_rest = rest[1:] - rest[parent]  # (m, 3), carried by the identity block e
-
-        def put_link(r0):  # l = (u_child - u_parent) + rest link
-            put(r0 + seg, seg + 1, 1.0)
-            put(r0 + seg, parent, -1.0)
-            for c in range(3):
-                put(r0 + seg, np.full(m, 2 * n + c), link_rest[:, c])
-
-        def put_flow(r0, j, nodes):  # u = w_j - v
-            k = nodes.size
-            put(r0 + np.arange(k), n + nodes, -1.0)
-            if winds:
-                put(r0 + np.arange(k), 2 * n + 3 + j * n + nodes, 1.0)
-
-        put_link(0)
-        put_link(rows)
-        for j in range(b):
-            put_link(rows + m + 2 * j * m)  # l_rep against u_end, both ends
-            put_link(rows + m + 2 * j * m + m)
-            put_flow(m + 2 * j * m, j, ends)
-            put_flow(m + 2 * b * m + 2 * j * m, j, ends)
-            put_flow(rows + m + 2 * b * m + 2 * j * m, j, ends)
-            put_flow(m + 4 * b * m + j * n, j, np.arange(n))
-            put_flow(rows + m + 4 * b * m + j * n, j, np.arange(n))
-        g12 = scipy.sparse.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))),
-                                      shape=(2 * rows, src))
-        wr, wc, wv = [], [], []  # sqrt terms -> drag coefficient per node (transposed: node rows)
-        for j in range(b):
-            wr += [j * n + ends, j * n + np.arange(n)]
-            wc += [2 * j * m + np.arange(2 * m), 2 * b * m + j * n + np.arange(n)]
-            wv += [np.concatenate([half, half]) * scale[ends], iso * scale]
-        weights_t = scipy.sparse.csr_matrix((np.concatenate(wv), (np.concatenate(wr), np.concatenate(wc))),
-                                            shape=(b * n, 2 * b * m + b * n))
-        self.dense = n <= 64  # small: dense products have less overhead than sparse ones
-        self.g12 = g12.toarray() if self.dense else g12
-        self.weights = weights_t.T.toarray() if self.dense else weights_t
-        self.rows = rows
-        self.ones = np.ones(3)
-        self.lu = slice(m, m + 2 * b * m)
-        self.lu_shape = (2 * b, m)
-        self.se_stop = m + 4 * b * m
-        self.node_rows = slice(m + 4 * b * m, rows)
-
-    def __call__(self, src: np.ndarray, out: np.ndarray) -> None:
-        """Drag [N] into ``out`` (b N, 3) from the step vector's first blocks ``src`` (rows of 3)."""
-        m = self.m
-        r12 = np.dot(self.g12, src) if self.dense else self.g12 @ src
-        r1 = r12[:self.rows]
-        q = np.dot(r1 * r12[self.rows:], self.ones)
-        if m:
-            lu = q[self.lu].reshape(self.lu_shape)
-            lu *= lu
-            lu /= q[:m]
-            z = q[self.se_stop - 2 * self.b * m:]
-            z[:lu.size] -= lu.reshape(-1)
-            np.maximum(z, 0.0, out=z)
-        else:
-            z = q
-        np.sqrt(z, out=z)
-        coef = np.dot(z, self.weights) if self.dense else self.weights @ z
-        np.multiply(r1[self.node_rows], coef[:, None], out=out)
 
 
 class _RestWindSampler:

@@ -27,7 +27,7 @@ class IntegratorVerlet(Integrator):
     def __init__(self, model: Any, *, safety: float = 0.8, forces: Any = None) -> None:
         super().__init__(model, safety=safety, forces=forces)
         self._cache: tuple | None = None  # (time, position copy, wind, internal force, wind velocity)
-        self._serial: int | None = None  # model.link_serial right after our last internal_force
+        self._serial: int | None = None  # our workspace's link_serial right after our last internal_force
 
     def reset(self, state: Any) -> None:
         self._cache = None
@@ -37,8 +37,8 @@ class IntegratorVerlet(Integrator):
         c = self._cache
         if c is not None and abs(c[0] - t) <= 1e-9 * (1.0 + abs(t)) and c[2] is wind and np.array_equal(c[1], x0):
             return c[3], c[4]
-        f = self.model.internal_force(x0)
-        self._serial = getattr(self.model, "link_serial", None)
+        f = self.model.internal_force(x0, work=self._work)
+        self._serial = self._work.link_serial
         return f, wind.velocity(t, x0)
 
     def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
@@ -46,7 +46,7 @@ class IntegratorVerlet(Integrator):
         t0 = float(state_in.time)
         x0, v0 = state_in.position, state_in.velocity
         f_int0, w0 = self._start_forces(t0, x0, wind)
-        reuse = self._serial is not None and getattr(self.model, "link_serial", None) == self._serial
+        reuse = self._serial is not None and self._work.link_serial == self._serial
         a0 = f_int0 + self._velocity_force(x0, v0, w0, reuse_links=reuse)
         a0 = self._add_forces(a0, t0, x0, v0) * self._inv_mass
         v_pred = (v0 + h * a0) * self._free
@@ -56,8 +56,8 @@ class IntegratorVerlet(Integrator):
             self._project(x1, x0, v_half, h)
             v_pred = 2.0 * v_half - v0 * self._free  # v0 + h a0 along the constrained path
         t1 = t0 + h
-        f_int1 = self.model.internal_force(x1)
-        self._serial = getattr(self.model, "link_serial", None)  # the model's links are at x1 now
+        f_int1 = self.model.internal_force(x1, work=self._work)
+        self._serial = self._work.link_serial  # our workspace's links are at x1 now
         w1 = wind.velocity(t1, x1)
         a1 = f_int1 + self._velocity_force(x1, v_pred, w1, reuse_links=True)
         a1 = self._add_forces(a1, t1, x1, v_pred) * self._inv_mass

@@ -147,7 +147,7 @@ class ModelLoop:
             kd, l0 = float(model.segment_stiffness[c]), float(model.segment_rest_length[c])
             self.segment[(c, int(parent[c]))] = self.segment[(int(parent[c]), c)] = (kd, l0)
         self.const = model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
-        self.torsion = bool(getattr(model, "torsion", False))
+        self.torsion = bool(model.torsion)
         if self.torsion:
             self.twist_count = int(model.twist_node.shape[0])
             self.pairs = [(int(a), int(k), int(b), float(k1), float(kt), int(tk), int(tb))
