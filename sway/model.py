@@ -295,6 +295,12 @@ class SwayModel:
         free = np.flatnonzero(~self.node_fixed)
         return (3 * free[:, None] + np.arange(3)[None, :]).reshape(-1)
 
+    @property
+    def _work(self):
+        raise AttributeError("SwayModel._work is gone (issue 11): the model's constants and index arrays are in "
+                             "model._derived (read-only), the scratch of force evaluations in a workspace the caller "
+                             "owns (model.new_workspace(), passed as work=)")
+
     def new_workspace(self) -> "ModelWorkspace":
         """A fresh workspace for this model's force evaluations: the scratch one caller owns."""
         work = ModelWorkspace(self._derived)  # the read-only constants, shared by reference

@@ -12,9 +12,10 @@ import numpy as np
 from sway.forces import check_forces, force_name
 from sway.motion import Motion, SwayStatus
 from sway.wind import Wind
-from sway.integrators.base import Integrator, _check_model
+from sway.integrators.base import _check_model
 from sway.integrators.implicit import ImplicitMethod
 from sway.registry import integrator_class
+from sway.interfaces import ForceModel, IntegratorLike
 
 
 __all__ = ["simulate"]
@@ -54,7 +55,7 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
-def _model_settings(model: Any) -> dict:
+def _model_settings(model: ForceModel) -> dict:
     return {"reading": _plain(model.reading), "axial": _plain(model.axial), "gravity": _plain(model.gravity),
             "node_count": int(model.node_count)}
 
@@ -66,7 +67,7 @@ def _new_state(time: float, position: np.ndarray, velocity: np.ndarray) -> Any:
                      velocity=np.array(velocity, dtype=np.float64))
 
 
-def _segment_stretch(model: Any, position: np.ndarray) -> np.ndarray:
+def _segment_stretch(model: ForceModel, position: np.ndarray) -> np.ndarray:
     """|l - l0| / l0 of the segment ending at each node (0 for the root), (N,)."""
     tree = model.node_tree
     parent = tree.node_parent
@@ -77,7 +78,7 @@ def _segment_stretch(model: Any, position: np.ndarray) -> np.ndarray:
     return out
 
 
-def _stretch_function(model: Any) -> Callable[[np.ndarray], float]:
+def _stretch_function(model: ForceModel) -> Callable[[np.ndarray], float]:
     """The per-frame stretch check ``x -> max |l - l0| / l0``: ``model.max_stretch`` itself, except
     for a :class:`sway.model.SwayModel`, whose formula is evaluated here with its constant parts
     (parent index, grown segment lengths) taken once per run instead of once per frame."""
@@ -109,10 +110,10 @@ def _takes_frame_rate(cls: type) -> bool:
 
 
 def simulate(
-    model: Any,
+    model: ForceModel,
     wind: Wind,
     *,
-    integrator: str | type | Integrator = "auto",
+    integrator: str | type | IntegratorLike = "auto",
     integrator_options: dict | None = None,
     duration: float,
     frame_rate: float = 24.0,
@@ -386,7 +387,7 @@ def simulate(
                   fail_node=fail_node, max_stretch=max_stretch, settings=settings, **crossing)
 
 
-def _contact_force(model: Any, integ: Any, contact: Any) -> tuple[Any, str]:
+def _contact_force(model: ForceModel, integ: Any, contact: Any) -> tuple[Any, str]:
     """The BranchContact ``simulate`` adds for ``contact`` (None for none) and a note for the settings."""
     if contact is False or contact is None:
         return None, "off"
@@ -430,7 +431,7 @@ def _tell_contact_step(forces: tuple, integ: Any, h: float) -> None:
             f.set_step(h, explicit=bool(getattr(integ, "explicit", True)))
 
 
-def _crossing_report(model: Any, frame_total: int, capsules: Any = None) -> Any:
+def _crossing_report(model: ForceModel, frame_total: int, capsules: Any = None) -> Any:
     """The per-frame branch-crossing report of a run (``sway.contact``; on the contact's capsules
     when given), None for a model without a NodeTree."""
     tree = model.node_tree
@@ -465,7 +466,7 @@ class _WindFrameSampled(Wind):
         return self._w0 + s * self._dw
 
 
-def _advice(model: Any, integ: Any, h: float, stretched: bool, *, stretched_only: bool = False) -> str:
+def _advice(model: ForceModel, integ: Any, h: float, stretched: bool, *, stretched_only: bool = False) -> str:
     tips = []
     name = getattr(integ, "name", "")
     if name == "modal":

@@ -27,6 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from sway.forces import check_forces, total_force, total_jacobian
+from sway.interfaces import ForceModel
 
 __all__ = ["StaticStatus", "StaticResult", "StaticDivergedError", "static_equilibrium"]
 
@@ -76,7 +77,7 @@ class StaticResult:
             raise StaticDivergedError(self.message)
         return self
 
-    def displacement(self, model: Any) -> np.ndarray:
+    def displacement(self, model: ForceModel) -> np.ndarray:
         """``position - model.rest_position`` [m], (N, 3)."""
         return self.position - np.asarray(model.rest_position)
 
@@ -123,7 +124,7 @@ class _Load:
 
 
 def static_equilibrium(
-    model: Any,
+    model: ForceModel,
     load: Any = None,
     *,
     start: np.ndarray | None = None,
@@ -221,7 +222,7 @@ def static_equilibrium(
                         increments, history)
 
 
-def _potential(model: Any, free: np.ndarray, work: Any):
+def _potential(model: ForceModel, free: np.ndarray, work: Any):
     """``Pi(x) = E_elastic(x) - (m g + balance) . x - f_load(x_base) . (x - x_base)`` on the free dofs
     (the load's work linearised at the step's base, exact for dead loads), or None without a potential."""
     if getattr(model.reading, "value", model.reading) != "balanced":
@@ -237,7 +238,7 @@ def _potential(model: Any, free: np.ndarray, work: Any):
     return pi
 
 
-def _newton(model: Any, loads: _Load, x: np.ndarray, fraction: float, residual, free: np.ndarray, goal: float,
+def _newton(model: ForceModel, loads: _Load, x: np.ndarray, fraction: float, residual, free: np.ndarray, goal: float,
             budget: int, work: Any) -> tuple[bool, int, float, str]:
     """Newton with a backtracking line search at one load fraction, in place on ``x``."""
     potential = _potential(model, free, work)

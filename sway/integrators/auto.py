@@ -39,6 +39,7 @@ from sway.forces import check_forces, force_name, is_state_dependent, total_forc
 from sway.integrators.implicit import IntegratorImplicit
 from sway.integrators.modal import IntegratorModal
 from sway.state import SwayState
+from sway.interfaces import ForceModel
 
 __all__ = ["IntegratorAuto"]
 
@@ -66,7 +67,7 @@ class IntegratorAuto:
     name = "auto"
     explicit = False
 
-    def __init__(self, model: Any, *, frame_rate: float | None = None, rotation_tolerance: float = 0.15,
+    def __init__(self, model: ForceModel, *, frame_rate: float | None = None, rotation_tolerance: float = 0.15,
                  stretch_tolerance: float = 0.02, return_to_modal: bool = True, settle_time: float = 1.0,
                  return_fraction: float = 0.5, return_tolerance: float | None = None,
                  modal_options: dict | None = None, implicit_options: dict | None = None, forces: Any = None) -> None:

@@ -22,12 +22,12 @@ __all__ = ["Integrator", "max_angular_frequency"]
 # -- the model's largest frequency -------------------------------------------------------------------
 
 
-def _free_dofs(model: Any) -> np.ndarray:
+def _free_dofs(model: ForceModel) -> np.ndarray:
     free = ~np.asarray(model.node_fixed, dtype=bool)
     return np.flatnonzero(np.repeat(free, 3))
 
 
-def max_angular_frequency(model: Any, position: np.ndarray | None = None, *, axial: bool = True) -> float:
+def max_angular_frequency(model: ForceModel, position: np.ndarray | None = None, *, axial: bool = True) -> float:
     """Largest natural angular frequency omega_max [rad/s] of the model linearised at ``position``.
 
     It is ``sqrt(lambda_max)`` of ``M^-1 K`` on the free degrees of freedom, with ``K`` the model's
@@ -76,7 +76,7 @@ def max_angular_frequency(model: Any, position: np.ndarray | None = None, *, axi
     return math.sqrt(max(lam, 0.0))
 
 
-def _max_angular_frequency_twist(model: Any, position: np.ndarray | None, free: np.ndarray, kw: dict) -> float:
+def _max_angular_frequency_twist(model: ForceModel, position: np.ndarray | None, free: np.ndarray, kw: dict) -> float:
     """omega_max of a model with torsion: Lanczos on the twist-condensed ``M^-1/2 (K_xx - K_xt K_tt^-1
     K_tx) M^-1/2`` applied as an operator (the condensed matrix is dense on a branched tree)."""
     k_xx, k_xt, k_tt = model.stiffness_blocks(position, **kw)
@@ -92,7 +92,7 @@ def _max_angular_frequency_twist(model: Any, position: np.ndarray | None, free: 
     return math.sqrt(max(lam, 0.0))
 
 
-def _first_angular_frequency(model: Any) -> float:
+def _first_angular_frequency(model: ForceModel) -> float:
     """omega_1 [rad/s]: the model's own estimate (``first_frequency``) or shift-invert Lanczos."""
     w1 = model.first_frequency
     if math.isfinite(w1) and w1 > 0:
@@ -110,7 +110,7 @@ def _first_angular_frequency(model: Any) -> float:
 # -- integrators -------------------------------------------------------------------------------------
 
 
-def _check_model(model: Any) -> None:
+def _check_model(model: ForceModel) -> None:
     """Refuse an object that is not a :class:`~sway.interfaces.ForceModel` (naming what it lacks)."""
     if not isinstance(model, ForceModel):
         missing = [n for n in _FORCE_MODEL_MEMBERS if not hasattr(model, n)]

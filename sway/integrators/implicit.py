@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 from sway.forces import total_jacobian
 from sway.wind import Wind
 from sway.integrators.base import Integrator, _first_angular_frequency, _free_dofs
+from sway.interfaces import ForceModel
 
 
 __all__ = ["IntegratorImplicit", "ImplicitMethod"]
@@ -97,7 +98,7 @@ class IntegratorImplicit(Integrator):
     name = "implicit"
     explicit = False
 
-    def __init__(self, model: Any, *, method: str | ImplicitMethod = ImplicitMethod.BDF2, newton_iterations: int = 1,
+    def __init__(self, model: ForceModel, *, method: str | ImplicitMethod = ImplicitMethod.BDF2, newton_iterations: int = 1,
                  newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
                  safety: float = 0.8, forces: Any = None, max_step_splits: int = 8,
                  accept_ratio: float = 0.5, max_step_rotation: float | None = 0.1,

@@ -59,6 +59,7 @@ from sway.forces import check_forces, total_force
 from sway.forces.drag import NodeDrag as _NodeDrag
 from sway.forces.drag import StepVectorDrag as _SmallNodeDrag
 from sway.wind import WindCalm, WindTurbulent
+from sway.interfaces import ForceModel
 
 __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
 
@@ -91,7 +92,7 @@ class NodeModes:
         return int(self.frequency.shape[0])
 
 
-def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.ndarray, Any]:
+def _free_system(model: ForceModel) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.ndarray, Any]:
     """Free DOF indices, stiffness over them, their masses (symmetry checked), and the twist blocks.
 
     With torsion (``model.torsion``) the stiffness is the position block ``K_xx`` and the last item
@@ -129,7 +130,7 @@ def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.nd
 
 
 def node_model_modes(
-    model: Any, *, max_frequency: float | None = None, count: int | None = None
+    model: ForceModel, *, max_frequency: float | None = None, count: int | None = None
 ) -> NodeModes:
     """Modes of ``K phi = omega^2 M phi`` for a node model's rest linearisation.
 
@@ -418,7 +419,7 @@ class IntegratorModal:
 
     def __init__(
         self,
-        model: Any,
+        model: ForceModel,
         *,
         cutoff_frequency: float | None = None,
         frame_rate: float | None = None,
@@ -578,7 +579,7 @@ class IntegratorModal:
         """The integrator's name and what it kept, as plain data (recorded in Motion.settings)."""
         return {"name": self.name, "dt": self.dt, "keep_lengths": self.keep_lengths, **self.selection}
 
-    def _setup_lengths(self, model: Any) -> None:
+    def _setup_lengths(self, model: ForceModel) -> None:
         """Index data of the length-keeping reconstruction (ancestor sums, or levels for big trees)."""
         from sway.state import SwayState
 

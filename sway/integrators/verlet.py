@@ -8,6 +8,7 @@ import numpy as np
 
 from sway.wind import Wind
 from sway.integrators.base import Integrator
+from sway.interfaces import ForceModel
 
 
 __all__ = ["IntegratorVerlet"]
@@ -24,7 +25,7 @@ class IntegratorVerlet(Integrator):
 
     name = "verlet"
 
-    def __init__(self, model: Any, *, safety: float = 0.8, forces: Any = None) -> None:
+    def __init__(self, model: ForceModel, *, safety: float = 0.8, forces: Any = None) -> None:
         super().__init__(model, safety=safety, forces=forces)
         self._cache: tuple | None = None  # (time, position copy, wind, internal force, wind velocity)
         self._serial: int | None = None  # our workspace's link_serial right after our last internal_force
