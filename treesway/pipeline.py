@@ -323,8 +323,6 @@ def simulate_tree(
     from sway.integrate import simulate
     from sway.model import ModelReading, build_model
 
-    _register_optional_integrators()
-
     if not isinstance(tree, NodeTree):
         raise TypeError(f"tree must be a growth.nodes.NodeTree, got {type(tree).__name__}")
     duration = check_number(duration, "duration", unit="s", minimum=0.0, strict=True)
@@ -412,7 +410,6 @@ def integrator_option_names(name: str) -> list[str]:
     """The keyword options integrator ``name`` takes (Python names); UnknownNameError for an unknown name."""
     from sway.integrate import integrator_class, integrator_names
 
-    _register_optional_integrators()
     try:
         cls = integrator_class(name)
     except (KeyError, ValueError):
@@ -437,15 +434,6 @@ def _integrator_options(name: str, options: dict | None, *, frame_rate: float) -
     if "frame_rate" in valid and "frame_rate" not in opts:
         opts["frame_rate"] = frame_rate
     return opts
-
-
-def _register_optional_integrators() -> None:
-    """Import integrators that register themselves by name (``sway.modal`` adds ``"modal"``)."""
-    import importlib
-    import importlib.util
-
-    if importlib.util.find_spec("sway.modal") is not None:
-        importlib.import_module("sway.modal")
 
 
 def usd_metadata(settings: BakeSettings, grow: GrowReport | None = None, motion: Motion | None = None) -> dict:
