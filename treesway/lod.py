@@ -38,7 +38,7 @@ from growth.skeleton import TreeSkeleton
 from sway.integrate import IntegratorImplicit, simulate
 from sway.material import Material
 from sway.modal import IntegratorModal
-from sway.model import build_model
+from sway.model import SagFreeError, build_model
 from sway.wind import WindTurbulent
 from treesway.config import BakeSettings
 from treesway.values import BadValueError, check_number
@@ -388,7 +388,13 @@ def lod_trials(
         pl = NodePlacement(max_segment_length=seg_len, max_chord_deviation=seg_len / 10.0, twig_length_cutoff=twig_cut)
         tree = place_nodes(skeleton, pl)
         t0 = time.perf_counter()
-        model = build_model(tree, material, gravity=gravity)
+        try:
+            model = build_model(tree, material, gravity=gravity)
+        except SagFreeError as exc:  # a placement too coarse to carry the tree's weight: not a candidate
+            say(f"  {tree.node_count} nodes: no model ({exc})")
+            notes.append(f"{tree.node_count} nodes (max_segment_length {seg_len:.3g} m): no model, the placement "
+                         f"cannot carry the tree's weight")
+            continue
         model_seconds = time.perf_counter() - t0
         for method in methods:
             t0 = time.perf_counter()

@@ -36,18 +36,24 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from treesway.values import BadValueError, check_number
 
-__all__ = ["LOD_KINDS", "LodOption", "SpeciesLod", "TreeLod", "plan_lod", "species_lod"]
+__all__ = ["LOD_KINDS", "LodOption", "SpeciesLod", "TreeLod", "option_work", "plan_lod", "species_lod"]
 
 #: The level-of-detail classes, cheapest first.
 LOD_KINDS = ("prototype", "static", "modal", "full")
 #: Default safety factor on every predicted error (see the module docstring).
 DEFAULT_SAFETY = 2.0
+#: The reference ("full detail") steps at this fraction of the frame interval (implicit integrator).
+DEFAULT_REFERENCE_STEP = 0.25
+#: Longest trial [s] (a longer bake's extra wind is in the wind factor: the tree's strongest wind
+#: over the whole bake against the reference's over its trial).
+DEFAULT_TRIAL_DURATION = 3.0
 #: Window of the running mean of |u|^2 that measures a tree's wind strength [s].
 WIND_WINDOW = 0.5
 
@@ -113,7 +119,9 @@ class LodOption:
         settings_overrides: as :attr:`TreeLod.settings_overrides`.
         error: the largest distance of any skeleton point from the reference over the trial [m]
             (the reference tree's own; 0 for the reference itself).
-        seconds: estimated wall time of a bake of the scene's duration [s] (trial set-up + per-second cost).
+        seconds: measured: wall time of a bake of the scene's duration [s] (trial set-up + per-second cost),
+            for the record only (timings vary from run to run; a plan must not).
+        work: the deterministic cost the classes are ranked by (:func:`option_work`).
         node_count: nodes; steps_per_second: integrator steps per simulated second.
         rate_factor: the frame-rate cutoff k (the layer has every k-th scene frame).
         label: a short description.
@@ -127,6 +135,7 @@ class LodOption:
     steps_per_second: float
     rate_factor: int
     label: str
+    work: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +171,25 @@ class SpeciesLod:
     notes: list[str]
 
 
+#: Cost of one modal step relative to one implicit step of the same tree, and of the modal set-up
+#: (eigen-solve) in implicit steps: measured on the 43-node sapling (tests/forest), modal 0.06-0.1 s and
+#: implicit 0.7-0.9 s per simulated second at 24 steps/s, modal set-up 0.7 s (= ~20 implicit steps).
+MODAL_STEP_WORK = 0.1
+MODAL_SETUP_STEPS = 20.0
+
+
+def option_work(kind: str, node_count: int, steps: int) -> float:
+    """Deterministic cost of a bake [implicit node-steps]: ``nodes x steps`` for the node model,
+    ``nodes x (MODAL_STEP_WORK x steps + MODAL_SETUP_STEPS)`` for the modal method.
+
+    Ranking by measured wall time would make the plan (and so the stage and every layer's settings
+    hash) depend on timer noise; this model keeps a plan reproducible, and its constants were measured.
+    """
+    if kind == "modal":
+        return float(node_count) * (MODAL_STEP_WORK * steps + MODAL_SETUP_STEPS)
+    return float(node_count) * steps
+
+
 def _interp_frames(disp: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
     """Linear interpolation of (F, P, 3) samples at ``t_src`` to times ``t_dst`` (held beyond the ends)."""
     idx = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 1)
@@ -172,7 +200,8 @@ def _interp_frames(disp: np.ndarray, t_src: np.ndarray, t_dst: np.ndarray) -> np
 
 
 def _placement_dict(placement) -> dict:
-    return {k: v for k, v in dataclasses.asdict(placement).items() if v is not None}
+    """Every field (None too: an override replaces the scene's whole placement, as the trial ran it)."""
+    return dict(dataclasses.asdict(placement))
 
 
 def _tree_size(skeleton) -> tuple[float, float, float]:
@@ -236,8 +265,10 @@ def species_lod(
         wind: the scene's wind (:func:`treesway.forest.wind.scene_wind`).
         duration, frame_rate: the scene's bake [s], [1/s].
         settings: the scene's BakeSettings (steps, material, placement, gravity); default BakeSettings().
-        trial_duration: [s] (default: ``duration``).
-        segment_lengths, reference_segment_length, reference_dt: as ``treesway.lod.lod_trials``.
+        trial_duration: [s] (default: ``duration``, at most :data:`DEFAULT_TRIAL_DURATION`).
+        segment_lengths, reference_segment_length: as ``treesway.lod.lod_trials`` (default: size / 4, 8, 16
+            and half the finest).
+        reference_dt: the reference's step [s] (default: :data:`DEFAULT_REFERENCE_STEP` of the frame interval).
         rate_factors: frame-rate cutoffs k tried with the modal method (the layer keeps every k-th frame).
         progress: called with one line per stage.
     """
@@ -251,7 +282,7 @@ def species_lod(
 
     say = progress or (lambda line: None)
     settings = settings if settings is not None else BakeSettings()
-    trial_duration = duration if trial_duration is None else min(float(trial_duration), duration)
+    trial_duration = min(duration, DEFAULT_TRIAL_DURATION if trial_duration is None else float(trial_duration))
     grow = grow_tree_report(source, placement=settings.placement, steps=settings.steps, seed=int(reference.growth_seed))
     material = tree_material(grow.material, make_material(settings.material))
     skeleton = grow.tree.skeleton
@@ -277,7 +308,7 @@ def species_lod(
         reference_segment_length = 0.5 * segment_lengths[-1]
     frame_dt = 1.0 / frame_rate
     if reference_dt is None:
-        reference_dt = 0.1 * frame_dt
+        reference_dt = DEFAULT_REFERENCE_STEP * frame_dt
     say(f"{species}: trials on tree {reference.index} ({grow.tree.node_count} nodes, size {size:.3g} m) "
         f"for {trial_duration:g} s")
     t0 = time.perf_counter()
@@ -304,8 +335,9 @@ def species_lod(
             steps = frame_rate
             label = f"implicit at the frame step, {c.node_count} nodes"
             kind = "full"
+        n_steps = int(math.ceil(steps * duration - 1e-9))
         options.append(LodOption(kind, ov, float(c.max_error), c.total_seconds(duration), c.node_count, steps, 1,
-                                 label))
+                                 label, option_work(kind, c.node_count, n_steps)))
     # The frame-rate cutoff: the modal method on every k-th frame (cutoff at that rate's Nyquist);
     # its error is measured after linear interpolation back to the scene's frames.
     ref_times = np.arange(trials.reference_displacement.shape[0]) / frame_rate
@@ -344,23 +376,50 @@ def species_lod(
             seconds = setup + wall / trial_duration * duration
             options.append(LodOption("modal", ov, err, seconds, nodes, rate, k,
                                      f"modal, {integ.modes.mode_count} modes <= {0.5 * rate:g} Hz, {nodes} nodes, "
-                                     f"every {k} frames"))
+                                     f"every {k} frames",
+                                     option_work("modal", nodes, int(math.ceil(rate * duration - 1e-9)))))
             say(f"  {nodes} nodes, modal at {rate:g} frames/s: max error {err:.3g} m (interpolated)")
     ref_nodes = trials.reference_tree.node_count
-    ref_pl = {"max_segment_length": float(reference_segment_length),
-              "max_chord_deviation": float(reference_segment_length) / 10.0,
-              "twig_length_cutoff": float(min(trials.twig_length_cutoff, size / 40.0))}
-    options.sort(key=lambda o: (o.seconds, o.node_count))
+    from growth.nodes import NodePlacement
+
+    ref_pl = _placement_dict(NodePlacement(
+        max_segment_length=float(reference_segment_length), max_chord_deviation=float(reference_segment_length) / 10.0,
+        twig_length_cutoff=float(min(trials.twig_length_cutoff, size / 40.0))))
+    options.sort(key=lambda o: (o.work, o.node_count, o.rate_factor))
     options.append(LodOption("full", {"integrator": "implicit", "integrator_options": {}, "dt": float(reference_dt),
                                       "frame_rate": float(frame_rate), "placement": ref_pl},
                              0.0, ref_seconds, ref_nodes, 1.0 / reference_dt, 1,
-                             f"the reference: implicit at dt = {reference_dt:.3g} s, {ref_nodes} nodes"))
+                             f"the reference: implicit at dt = {reference_dt:.3g} s, {ref_nodes} nodes",
+                             option_work("full", ref_nodes, int(math.ceil(duration / reference_dt - 1e-9)))))
     w_ref = float(_wind_strength(ref_wind, _crown_points(np.zeros((1, 3)), zc), frame_rate,
                                  [trial_duration]).reshape(2).max())
     notes = list(trials.notes) + [f"largest point sway of the reference {sway:.3g} m; size factor {size_factor:.3g} "
                                   f"over {len(sizes)} sample(s)"]
     return SpeciesLod(species, str(source), int(reference.index), size, float(size_factor), zc_all, radius_all, sway,
                       w_ref, options, float(trial_duration), float(frame_rate), notes)
+
+
+#: Species trials already run in this process, by everything they depend on (they are deterministic:
+#: measured errors, not timings, decide a plan), so planning a scene again costs no trials.
+_TRIALS_MEMO: dict[str, SpeciesLod] = {}
+
+
+def _trials_key(name: str, source: str, members: Sequence, wind, args: dict) -> str:
+    import json
+
+    settings = args.get("settings")
+    record = {
+        "species": name, "source": source,
+        "trees": [[int(t.growth_seed), [float(v) for v in np.asarray(t.position, dtype=float).reshape(3)], float(t.yaw)]
+                  for t in members],
+        "wind": wind.to_dict(),
+        "settings": settings.to_dict() if settings is not None else None,
+        **{k: v for k, v in args.items() if k != "settings"},
+    }
+    p = Path(source)
+    if p.is_file():
+        record["mtime"] = p.stat().st_mtime_ns
+    return json.dumps(record, sort_keys=True, default=str)
 
 
 def _ratio(a: np.ndarray, b: float) -> np.ndarray:
@@ -432,7 +491,6 @@ def plan_lod(
     if not trees:
         return []
     say = progress or (lambda line: None)
-    cache = species if species is not None else {}
     by_species: dict[str, list] = {}
     for t in trees:
         by_species.setdefault(str(t.species), []).append(t)
@@ -442,13 +500,22 @@ def plan_lod(
 
     for name in sorted(by_species):
         members = sorted(by_species[name], key=lambda t: int(t.index))
-        if name not in cache:
-            cache[name] = species_lod(
-                name, str(getattr(members[0], "source", "") or name), members[0], members[1:size_samples], scene,
-                duration=duration, frame_rate=frame_rate, settings=settings, trial_duration=trial_duration,
-                segment_lengths=segment_lengths, reference_segment_length=reference_segment_length,
-                reference_dt=reference_dt, rate_factors=rate_factors, progress=say)
-        sp: SpeciesLod = cache[name]
+        source = str(getattr(members[0], "source", "") or name)
+        args = dict(duration=duration, frame_rate=frame_rate, settings=settings, trial_duration=trial_duration,
+                    segment_lengths=segment_lengths, reference_segment_length=reference_segment_length,
+                    reference_dt=reference_dt, rate_factors=rate_factors)
+        key = _trials_key(name, source, members[:size_samples], scene, args)
+        if species is not None and name in species:
+            sp = species[name]
+        elif key in _TRIALS_MEMO:
+            sp = _TRIALS_MEMO[key]
+        else:
+            sp = species_lod(name, source, members[0], members[1:size_samples], scene, progress=say, **args)
+            _TRIALS_MEMO[key] = sp
+            while len(_TRIALS_MEMO) > 32:
+                _TRIALS_MEMO.pop(next(iter(_TRIALS_MEMO)))
+        if species is not None:
+            species[name] = sp
         pos = np.array([np.asarray(t.position, dtype=np.float64).reshape(3) for t in members])
         centre = pos + np.array([0.0, 0.0, sp.sphere_height])
         radius = np.full(len(members), sp.sphere_radius)
