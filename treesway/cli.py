@@ -1,4 +1,4 @@
-"""The ``treesway`` command: grow | simulate | bake | preview | presets | bench.
+"""The ``treesway`` command: grow | simulate | bake | preview | presets | bench | forest.
 
 The flags of the settings are made from ``treesway.config.OPTIONS`` (top-level settings) and from
 the classes of the tables (``Material``, ``NodePlacement``, the wind flags of
@@ -274,6 +274,12 @@ _COMMAND_HELP = {
     "bench": ("chart speed against accuracy and map stability of every method",
               "Run every integrator on the same problems; write speed_vs_accuracy.png/.csv, stability_map.png and "
               "print a table."),
+    "forest": ("bake a forest scene (TOML) to a USD stage of one layer per tree, on Dask",
+               "Place the scene's trees, choose each one's level of detail from the camera, bake every simulated tree "
+               "to its own layer in <output stem>_trees/ (one task per tree on Dask: a local cluster unless "
+               "--scheduler names one) and write the stage that payloads them. A re-run bakes only the layers "
+               "whose settings changed or that are missing; a tree that fails is retried, then reported, and the "
+               "stage holds the rest. The scene file: docs/forest.md."),
 }
 
 
@@ -326,6 +332,10 @@ def _fill(name: str, p: argparse.ArgumentParser) -> None:
     elif name == "bench":
         p.add_argument("--quick", action="store_true", help="small problems only (a minute or less)")
         p.add_argument("--output", "-o", default="bench", metavar="DIR", help="folder for the charts (default ./bench)")
+    elif name == "forest":
+        from treesway.forest.command import add_forest_arguments
+
+        add_forest_arguments(p, _number)
     _add_common(p)
 
 
@@ -630,6 +640,12 @@ def _cmd_bench(ns, say) -> int:
     return EXIT_OK
 
 
+def _cmd_forest(ns, say) -> int:
+    from treesway.forest.command import run_forest
+
+    return run_forest(ns, say, progress=_progress, failed=RunFailed)
+
+
 _COMMANDS = {
     "grow": _cmd_grow,
     "simulate": _cmd_simulate,
@@ -637,6 +653,7 @@ _COMMANDS = {
     "preview": _cmd_preview,
     "presets": _cmd_presets,
     "bench": _cmd_bench,
+    "forest": _cmd_forest,
 }
 
 

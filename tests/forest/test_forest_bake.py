@@ -1,0 +1,165 @@
+"""The forest bake: a 20-tree scene on the synchronous scheduler and on a local Dask cluster, the stage it
+writes (opens, every payload and reference resolves, UsdSkel skins every tree), the same stage twice,
+resume by settings hash, and failures that are retried, reported and never cost the other trees."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.forest.conftest import write_scene
+from treesway.forest.bake import FailureHook, bake_forest, layer_hash, plan_tasks, trees_folder
+from treesway.forest.scene import load_scene
+
+pxr = pytest.importorskip("pxr")
+from pxr import Sdf, Usd, UsdGeom, UsdSkel  # noqa: E402
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory):
+    """The scene baked once in this process (synchronous) and once on a local cluster (2 thread workers)."""
+    root = tmp_path_factory.mktemp("forest")
+    scene = load_scene(write_scene(root))
+    (root / "sync").mkdir()
+    (root / "dask").mkdir()
+    sync = bake_forest(scene, root / "sync" / "forest.usda", synchronous=True)
+    dask_run = bake_forest(scene, root / "dask" / "forest.usda", workers=2, processes=False)
+    return scene, root, sync, dask_run
+
+
+def test_every_layer_baked_on_both_schedulers(baked):
+    scene, root, sync, dask_run = baked
+    for result in (sync, dask_run):
+        assert result.ok, result.failures
+        assert len(result.trees) == 20 and len(result.lods) == 20
+        assert result.baked == sorted(t.name for t in result.tasks) and not result.skipped
+        assert sum(result.kind_counts().values()) == 20
+    assert sync.scheduler == "synchronous" and "local cluster (2 workers, threads)" == dask_run.scheduler
+
+
+def test_the_same_scene_bakes_the_same_files(baked):
+    _, root, _, _ = baked
+    a, b = _files(root / "sync"), _files(root / "dask")
+    assert a.keys() == b.keys() and "forest.usda" in a
+    assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_stage_opens_and_every_tree_composes(baked):
+    scene, root, sync, _ = baked
+    stage = Usd.Stage.Open(str(root / "sync" / "forest.usda"), Usd.Stage.LoadAll)
+    if hasattr(stage, "GetCompositionErrors"):
+        assert list(stage.GetCompositionErrors()) == []
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetTimeCodesPerSecond() == 12.0 and stage.GetFramesPerSecond() == 12.0
+    assert stage.GetStartTimeCode() == 0.0 and stage.GetEndTimeCode() == 6.0
+    assert stage.GetDefaultPrim().GetPath() == Sdf.Path("/Forest")
+    meta = stage.GetRootLayer().customLayerData["treeswayForest"]
+    assert meta["treeCount"] == 20 and meta["scene"]["seed"] == 5
+    kinds = {}
+    cache = UsdSkel.Cache()
+    for tree, lod in zip(sync.trees, sync.lods):
+        holder = stage.GetPrimAtPath(f"/Forest/Trees/{tree.name}")
+        assert holder.IsValid() and holder.GetTypeName() == "Xform"
+        record = holder.GetCustomDataByKey("treeswayForest")
+        assert record["kind"] == lod.kind and record["index"] == tree.index
+        assert record["predictedErrorPx"] == pytest.approx(lod.predicted_error_px)
+        placed = UsdGeom.Xformable(holder).ComputeLocalToWorldTransform(0).ExtractTranslation()
+        assert tuple(placed) == pytest.approx(tuple(tree.position))
+        prim = holder.GetChild("Tree")
+        assert prim.IsA(UsdSkel.Root), f"{prim.GetPath()} lost its SkelRoot"
+        assert prim.IsInstance() == (lod.kind == "prototype")
+        root_skel = UsdSkel.Root(prim)
+        cache.Populate(root_skel, Usd.TraverseInstanceProxies())
+        bindings = cache.ComputeSkelBindings(root_skel, Usd.TraverseInstanceProxies())
+        assert len(bindings) == 1 and bindings[0].GetSkinningTargets(), f"{prim.GetPath()} is not skinned"
+        query = cache.GetSkelQuery(bindings[0].GetSkeleton())
+        assert query.GetAnimQuery(), f"{prim.GetPath()} has no animation"
+        kinds[lod.kind] = kinds.get(lod.kind, 0) + 1
+    assert sum(kinds.values()) == 20
+
+
+def test_instances_run_offset_in_time(baked):
+    _, root, sync, _ = baked
+    layer = Sdf.Layer.FindOrOpen(str(root / "sync" / "forest.usda"))
+    for tree, lod in zip(sync.trees, sync.lods):
+        spec = layer.GetPrimAtPath(f"/Forest/Trees/{tree.name}/Tree")
+        if lod.kind == "prototype":
+            (ref,) = spec.referenceList.prependedItems
+            assert spec.instanceable and ref.assetPath.startswith("./forest_trees/prototype_")
+            assert -ref.layerOffset.offset == round(lod.time_offset * 12.0)
+        else:
+            (payload,) = spec.payloadList.prependedItems
+            assert payload.assetPath == f"./forest_trees/tree_{tree.index:04d}.usdc"
+
+
+def test_layers_hold_their_settings_hash(baked):
+    scene, root, sync, _ = baked
+    for task in sync.tasks:
+        assert layer_hash(task.layer) == task.settings_hash and len(task.settings_hash) == 64
+    # another wind is another hash for every layer; the same scene the same hashes
+    import dataclasses
+
+    from treesway.config import WindSettings
+
+    _, _, again, _ = plan_tasks(scene, root / "sync" / "forest.usda")
+    assert [t.settings_hash for t in again] == [t.settings_hash for t in sync.tasks]
+    windier = dataclasses.replace(scene, wind=WindSettings(kind="turbulent", options={"speed": 9.0}))
+    _, _, other, _ = plan_tasks(windier, root / "sync" / "forest.usda")
+    assert not {t.settings_hash for t in other} & {t.settings_hash for t in sync.tasks}
+
+
+def test_resume_bakes_only_the_missing_layers(baked, tmp_path):
+    scene, root, sync, _ = baked
+    shutil.copytree(root / "sync", tmp_path / "run")
+    out = tmp_path / "run" / "forest.usda"
+    gone = sorted(t.name for t in sync.tasks)[::5]
+    for name in gone:
+        (trees_folder(out) / f"{name}.usdc").unlink()
+    counted = []
+    again = bake_forest(scene, out, synchronous=True, progress=lambda done, total: counted.append((done, total)))
+    assert again.ok and again.baked == gone and len(again.skipped) == len(sync.tasks) - len(gone)
+    assert counted[0] == (len(again.skipped), len(sync.tasks)) and counted[-1] == (len(sync.tasks),) * 2
+    assert _files(tmp_path / "run") == _files(root / "sync")
+
+
+def test_a_failing_tree_is_reported_and_the_rest_are_written(baked, tmp_path):
+    scene, root, sync, _ = baked
+    shutil.copytree(root / "sync", tmp_path / "run")
+    out = tmp_path / "run" / "forest.usda"
+    own = [t for t in sync.tasks if t.kind != "prototype"]
+    broken, other = own[0], own[1]
+    for task in (broken, other):
+        (trees_folder(out) / f"{task.name}.usdc").unlink()
+    result = bake_forest(scene, out, synchronous=True, retries=1, hook=FailureHook(fail=frozenset({broken.name})))
+    assert not result.ok and result.baked == [other.name]
+    (failure,) = result.failures
+    assert failure.index == broken.index and failure.name == f"Tree_{broken.index:04d}"
+    assert "forced failure" in failure.error and "RuntimeError" in failure.error
+    stage = Usd.Stage.Open(str(out), Usd.Stage.LoadAll)
+    assert not stage.GetPrimAtPath(f"/Forest/Trees/{failure.name}").IsValid()
+    written = [p for p in stage.GetPrimAtPath("/Forest/Trees").GetChildren()]
+    assert len(written) == 19 and all(p.GetChild("Tree").IsA(UsdSkel.Root) for p in written)
+    assert stage.GetRootLayer().customLayerData["treeswayForest"]["leftOut"] == [
+        f"{failure.name} (layer {broken.name})"]
+
+
+def test_dask_retries_a_flaky_tree(baked, tmp_path):
+    scene, root, sync, _ = baked
+    shutil.copytree(root / "sync", tmp_path / "run")
+    out = tmp_path / "run" / "forest.usda"
+    own = [t for t in sync.tasks if t.kind != "prototype"]
+    flaky, broken = own[2], own[3]
+    for task in (flaky, broken):
+        (trees_folder(out) / f"{task.name}.usdc").unlink()
+    hook = FailureHook(fail=frozenset({broken.name}), flaky=frozenset({flaky.name}), marker_folder=str(tmp_path))
+    result = bake_forest(scene, out, workers=2, processes=False, retries=1, hook=hook)
+    assert result.baked == [flaky.name] and (tmp_path / f".{flaky.name}.tried").exists()
+    assert [f.index for f in result.failures] == [broken.index]
+    assert _files(tmp_path / "run")["forest_trees/" + flaky.name + ".usdc"] == _files(root / "sync")[
+        "forest_trees/" + flaky.name + ".usdc"]
