@@ -54,8 +54,10 @@ DEFAULT_REFERENCE_STEP = 0.25
 #: Longest trial [s] (a longer bake's extra wind is in the wind factor: the tree's strongest wind
 #: over the whole bake against the reference's over its trial).
 DEFAULT_TRIAL_DURATION = 3.0
-#: Window of the running mean of |u|^2 that measures a tree's wind strength [s].
+#: Window of the running mean of |u|^2 that measures a tree's wind strength [s], and the rate it is
+#: sampled at [1/s] (4 samples a window: the per-tree part of a plan is mostly this sampling).
 WIND_WINDOW = 0.5
+WIND_SAMPLE_RATE = 8.0
 
 
 @dataclass(frozen=True)
@@ -214,7 +216,11 @@ def _tree_size(skeleton) -> tuple[float, float, float]:
 
 
 def _wind_strength(wind, points: np.ndarray, frame_rate: float, durations: Sequence[float]) -> np.ndarray:
-    """Largest running mean (window WIND_WINDOW) of |u|^2 at each point (n, 3), for each duration; (len(durations), n)."""
+    """Largest running mean (window WIND_WINDOW) of |u|^2 at each point (n, 3), for each duration; (len(durations), n).
+
+    Sampled at ``min(frame_rate, WIND_SAMPLE_RATE)``.
+    """
+    frame_rate = min(float(frame_rate), WIND_SAMPLE_RATE)
     t_end = max(durations)
     times = np.arange(int(math.floor(t_end * frame_rate + 1e-9)) + 1) / frame_rate
     u2 = np.empty((times.size, points.shape[0]))
