@@ -62,8 +62,8 @@ weight = 1.0
 spacing = 1.5
 
 [camera]
-position = [0.0, -6.0, 1.7]
-target = [0.0, 40.0, 0.8]
+position = [0.0, -8.0, 4.0]
+target = [0.0, 60.0, 0.0]
 vertical-fov = 40.0
 width = 1920
 height = 1080
@@ -105,6 +105,15 @@ def _warm_up(tasks) -> int:
     return len(tasks)
 
 
+def _timed_bake(task):
+    """``bake_layer`` with the worker's CPU time of the task [s] (to see how much CPU the box gave)."""
+    from treesway.forest.bake import bake_layer
+
+    c0 = time.process_time()
+    r = bake_layer(task)
+    return r, time.process_time() - c0
+
+
 def _bake_tasks(tasks, workers: int, warm) -> tuple[float, list]:
     from dask.distributed import Client, LocalCluster
 
@@ -114,7 +123,7 @@ def _bake_tasks(tasks, workers: int, warm) -> tuple[float, list]:
             Client(cluster) as client:
         client.run(_warm_up, warm)  # every worker warm before the clock starts
         t0 = time.perf_counter()
-        futures = client.map(bake_layer, tasks, pure=False)
+        futures = client.map(_timed_bake, tasks, pure=False)
         results = client.gather(futures)
         return time.perf_counter() - t0, results
 
@@ -202,6 +211,7 @@ def main(argv=None) -> int:
             chosen += sorted(rng.choice(idx, size=min(k, len(idx)), replace=False).tolist())
     sample = [tasks[i] for i in chosen]
     per_kind_seconds: dict = {}
+    per_kind_cpu: dict = {}
     walls = {}
     # warm-up layers: the cheapest of each kind but "full" (a short modal and a static do the imports)
     warm = []
@@ -212,14 +222,18 @@ def main(argv=None) -> int:
 
             warm.append(dataclasses.replace(pick[0], settings=dataclasses.replace(pick[0].settings, duration=0.25)))
     for w in [int(x) for x in args.workers.split(",")]:
-        wall, results = _bake_tasks(_fresh(sample, work / f"w{w}"), w, warm)
+        wall, timed = _bake_tasks(_fresh(sample, work / f"w{w}"), w, warm)
+        results = [r for r, _ in timed]
+        cpu = sum(c for _, c in timed)
         bad = [r for r in results if not r.ok]
         walls[w] = wall
-        print(f"bake on {w} worker(s): {len(sample)} layers in {wall:.1f} s = {len(sample) / wall:.2f} layers/s"
+        print(f"bake on {w} worker(s): {len(sample)} layers in {wall:.1f} s = {len(sample) / wall:.2f} layers/s; "
+              f"task CPU {cpu:.1f} s, so the workers got {cpu / wall:.2f} cores (load {os.getloadavg()[0]:.1f})"
               + (f"; {len(bad)} not ok: {bad[0].message}" if bad else ""))
         if w == 1:
-            for t, r in zip(sample, results):
+            for t, (r, c) in zip(sample, timed):
                 per_kind_seconds.setdefault(t.kind, []).append(r.seconds)
+                per_kind_cpu.setdefault(t.kind, []).append(c)
     if 1 in walls and 2 in walls:
         print(f"speed-up 1 -> 2 workers: {walls[1] / walls[2]:.2f}x")
     mean = {k: float(np.mean(v)) for k, v in per_kind_seconds.items()}
@@ -232,26 +246,28 @@ def main(argv=None) -> int:
         from treesway.forest.bake import bake_forest
 
         w = max(int(x) for x in args.workers.split(","))
+        (work / "full").mkdir()
         r = bake_forest(scene, work / "full" / "forest.usda", workers=w, trees=trees)
         print(f"bake_forest end to end on {w} workers: {r.seconds} ({len(r.baked)} layers, "
               f"{len(trees) / r.seconds['total']:.2f} trees/s), failures {len(r.failures)}")
 
-    # 10^5 trees on 100 workers: the same shares of kinds; task time from the measured means;
-    # the plan's per-tree part scales with trees, its species trials do not
+    # 10^5 trees on 100 workers: the same shares of kinds (a larger scene has more far trees: this
+    # over-counts), task CPU time per kind as measured on 1 worker, each worker a core of its own; the
+    # plan's per-tree part scales with the trees, its species trials do not
+    cpu_mean = {k: float(np.mean(v)) for k, v in per_kind_cpu.items()}
+    print("mean task CPU time by kind: " + ", ".join(f"{k} {v:.2f} s" for k, v in sorted(cpu_mean.items())))
     n = 100_000
     scale = n / len(trees)
-    eff = (walls[1] / walls[2]) / 2.0 if 2 in walls else 1.0
     tasks_big = {k: v * scale for k, v in kinds.items()}
-    protos = kinds.get("prototype", 0)
-    tasks_big["prototype"] = protos  # a few per species, whatever the count
-    task_s = sum(mean.get(k, 0.0) * v for k, v in tasks_big.items())
-    plan_s = (t_plan - t_plan_again) + t_plan_again * scale
-    bake_s = task_s / (100 * eff)
-    print(f"estimate for 10^5 trees on 100 workers (same class shares, parallel efficiency {eff:.2f} as measured "
-          f"on 2): plan {plan_s / 60:.1f} min (serial: species trials {t_plan - t_plan_again:.0f} s + "
-          f"{1e3 * t_plan_again / len(trees):.2f} ms per tree) + layers {task_s / 3600:.1f} h of task time / "
-          f"100 workers = {bake_s / 60:.1f} min; total about {(plan_s + bake_s) / 60:.0f} min "
-          f"(stage writing and the scheduler's ~1 ms per task not included)")
+    tasks_big["prototype"] = kinds.get("prototype", 0)  # a few per species, whatever the count
+    task_s = sum(cpu_mean.get(k, 0.0) * v for k, v in tasks_big.items())
+    trials_s = t_plan - t_plan_again
+    plan_s = trials_s + t_plan_again * scale
+    bake_s = task_s / 100
+    print(f"estimate for 10^5 trees on 100 workers (same class shares, a core per worker): plan {plan_s / 60:.1f} min "
+          f"in one process (species trials {trials_s:.0f} s + {1e3 * t_plan_again / len(trees):.2f} ms per tree) + "
+          f"layers {task_s / 3600:.1f} h of task CPU / 100 workers = {bake_s / 60:.1f} min; about "
+          f"{(plan_s + bake_s) / 60:.0f} min, plus the stage (measured below for 1 000 trees, if --full-bake)")
     if args.picture:
         from treesway.forest.picture import render_forest
 

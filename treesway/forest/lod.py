@@ -392,6 +392,10 @@ def species_lod(
         max_segment_length=float(reference_segment_length), max_chord_deviation=float(reference_segment_length) / 10.0,
         twig_length_cutoff=float(min(trials.twig_length_cutoff, size / 40.0))))
     options.sort(key=lambda o: (o.work, o.node_count, o.rate_factor))
+    # two segment lengths can place the same nodes: keep one option per (kind, nodes, frame-rate cutoff)
+    seen: set = set()
+    options = [o for o in options if (o.kind, o.node_count, o.rate_factor) not in seen
+               and not seen.add((o.kind, o.node_count, o.rate_factor))]
     options.append(LodOption("full", {"integrator": "implicit", "integrator_options": {}, "dt": float(reference_dt),
                                       "frame_rate": float(frame_rate), "placement": ref_pl},
                              0.0, ref_seconds, ref_nodes, 1.0 / reference_dt, 1,
@@ -516,7 +520,11 @@ def plan_lod(
         elif key in _TRIALS_MEMO:
             sp = _TRIALS_MEMO[key]
         else:
-            sp = species_lod(name, source, members[0], members[1:size_samples], scene, progress=say, **args)
+            try:
+                sp = species_lod(name, source, members[0], members[1:size_samples], scene, progress=say, **args)
+            except (RuntimeError, ValueError) as exc:
+                raise RuntimeError(f"level of detail of species {name!r} ({source}): its trials on tree "
+                                   f"{members[0].index} failed: {exc}") from exc
             _TRIALS_MEMO[key] = sp
             while len(_TRIALS_MEMO) > 32:
                 _TRIALS_MEMO.pop(next(iter(_TRIALS_MEMO)))

@@ -176,7 +176,7 @@ def _counts_title(lods) -> str:
 
 
 def _plan(fig, trees, lods, camera, *, left: float, fig_w: float, fig_h: float) -> None:
-    ax = fig.add_axes([left + 0.02, 0.08, 1.0 - left - 0.04, (fig_h - 0.9) / fig_h])
+    ax = fig.add_axes([left + 0.04, 0.2, 1.0 - left - 0.06, (fig_h - 1.5) / fig_h])
     pos = np.array([np.asarray(t.position, dtype=float)[:2] for t in trees])
     kinds = [lod.kind for lod in lods] if lods is not None else ["static"] * len(trees)
     for kind, colour in LOD_COLOURS.items():
@@ -200,4 +200,4 @@ def _plan(fig, trees, lods, camera, *, left: float, fig_w: float, fig_h: float) 
     ax.set_xlabel("x [m]", fontsize=7)
     ax.set_ylabel("y [m]", fontsize=7)
     ax.set_title("plan: level of detail per tree", fontsize=8)
-    ax.legend(fontsize=6, loc="upper right", markerscale=2, frameon=False)
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, markerscale=2, frameon=False)
