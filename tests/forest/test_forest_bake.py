@@ -102,16 +102,25 @@ def test_layers_hold_their_settings_hash(baked):
     scene, root, sync, _ = baked
     for task in sync.tasks:
         assert layer_hash(task.layer) == task.settings_hash and len(task.settings_hash) == 64
-    # another wind is another hash for every layer; the same scene the same hashes
+    # a re-run of the same scene reads the plan kept beside the layers: the same tasks, the same hashes
+    assert (trees_folder(root / "sync" / "forest.usda") / "lod_plan.json").is_file()
+    _, lods, again, _ = plan_tasks(scene, root / "sync" / "forest.usda")
+    assert [t.settings_hash for t in again] == [t.settings_hash for t in sync.tasks]
+    assert [lod.to_dict() for lod in lods] == [lod.to_dict() for lod in sync.lods]
+    # another wind, another place or another growth seed is another hash
     import dataclasses
 
     from treesway.config import WindSettings
+    from treesway.forest.bake import _task_hash
 
-    _, _, again, _ = plan_tasks(scene, root / "sync" / "forest.usda")
-    assert [t.settings_hash for t in again] == [t.settings_hash for t in sync.tasks]
-    windier = dataclasses.replace(scene, wind=WindSettings(kind="turbulent", options={"speed": 9.0}))
-    _, _, other, _ = plan_tasks(windier, root / "sync" / "forest.usda")
-    assert not {t.settings_hash for t in other} & {t.settings_hash for t in sync.tasks}
+    t = sync.tasks[0]
+    same = _task_hash(t.kind, t.settings, t.position, t.yaw, t.wind)
+    assert same == t.settings_hash
+    windier = WindSettings(kind="turbulent", options={**t.wind.options, "speed": 9.0})
+    assert _task_hash(t.kind, t.settings, t.position, t.yaw, windier) != same
+    assert _task_hash(t.kind, t.settings, (t.position[0] + 0.01, *t.position[1:]), t.yaw, t.wind) != same
+    assert _task_hash(t.kind, dataclasses.replace(t.settings, seed=t.settings.seed + 1), t.position, t.yaw,
+                      t.wind) != same
 
 
 def test_resume_bakes_only_the_missing_layers(baked, tmp_path):

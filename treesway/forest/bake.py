@@ -28,7 +28,6 @@ import math
 import os
 import re
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -304,9 +303,42 @@ def _lod_options(plan_lod, scene: Scene) -> dict:
     return {k: v for k, v in offered.items() if k in params}
 
 
+PLAN_FILE = "lod_plan.json"  # the level-of-detail plan kept beside the layers (a re-run reuses it)
+
+
+def _plan_key(scene: Scene, trees: list[TreePlacement]) -> str:
+    """What a plan depends on: the scene, the placements, the bytes of the rule files, the package version."""
+    return settings_hash({"scene": scene.to_dict(), "trees": [t.to_dict() for t in trees],
+                          "rules": sorted({s.source: _file_digest(s.source) for s in scene.species}.items())})
+
+
+def _load_plan(path: Path, key: str, count: int) -> list | None:
+    """The plan kept at ``path`` when it was made for ``key`` (else None: plan again)."""
+    from treesway.forest.lod import TreeLod
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("key") != key or len(data.get("lods", ())) != count:
+            return None
+        return [TreeLod(**d) for d in data["lods"]]
+    except (OSError, ValueError, TypeError, AttributeError):
+        return None
+
+
+def _save_plan(path: Path, key: str, lods: list) -> None:
+    from growth.atomic import write_text_atomic
+
+    data = {"key": key, "treeswayVersion": __version__, "lods": [dataclasses.asdict(lod) for lod in lods]}
+    write_text_atomic(path, json.dumps(data, sort_keys=True, indent=1, default=_json_default) + "\n")
+
+
 def plan_tasks(scene: Scene, output: str | os.PathLike, *, trees: list[TreePlacement] | None = None,
-               hook: FailureHook | None = None) -> tuple[list, list, list, dict]:
+               hook: FailureHook | None = None, reuse_plan: bool = True) -> tuple[list, list, list, dict]:
     """Trees, their levels of detail, the layer tasks, and which layer each tree uses.
+
+    The level of detail (:func:`treesway.forest.lod.plan_lod`, which runs each species' trials) is kept
+    in ``<output stem>_trees/lod_plan.json`` with a hash of what it depends on; a re-run of the same
+    scene reuses it (``reuse_plan``), so it is not planned again. The folder must exist to keep it.
 
     Returns:
         ``(trees, lods, tasks, layer_of)``: ``layer_of[index]`` is the name of the layer tree
@@ -314,8 +346,13 @@ def plan_tasks(scene: Scene, output: str | os.PathLike, *, trees: list[TreePlace
     """
     folder = trees_folder(output)
     trees = place_trees(scene) if trees is None else trees
-    camera = scene.camera.build()
-    lods = _plan_lod(trees, scene, camera)
+    plan_path = folder / PLAN_FILE
+    key = _plan_key(scene, trees)
+    lods = _load_plan(plan_path, key, len(trees)) if reuse_plan else None
+    if lods is None:
+        lods = _plan_lod(trees, scene, scene.camera.build())
+        if folder.is_dir():
+            _save_plan(plan_path, key, lods)
     tasks: list[LayerTask] = []
     layer_of: dict[int, str] = {}
     prototypes: dict[tuple[str, int], list[int]] = {}
