@@ -158,7 +158,7 @@ def test_a_failing_tree_is_reported_and_the_rest_are_written(baked, tmp_path):
         f"{failure.name} (layer {broken.name})"]
 
 
-def test_dask_retries_a_flaky_tree(baked, tmp_path):
+def test_dask_retries_a_flaky_tree_on_an_existing_cluster(baked, tmp_path):
     scene, root, sync, _ = baked
     shutil.copytree(root / "sync", tmp_path / "run")
     out = tmp_path / "run" / "forest.usda"
@@ -167,7 +167,12 @@ def test_dask_retries_a_flaky_tree(baked, tmp_path):
     for task in (flaky, broken):
         (trees_folder(out) / f"{task.name}.usdc").unlink()
     hook = FailureHook(fail=frozenset({broken.name}), flaky=frozenset({flaky.name}), marker_folder=str(tmp_path))
-    result = bake_forest(scene, out, workers=2, processes=False, retries=1, hook=hook)
+    from dask.distributed import LocalCluster
+
+    # an existing cluster, reached by its address (`--scheduler ADDRESS`)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        result = bake_forest(scene, out, scheduler=cluster.scheduler_address, retries=1, hook=hook)
+    assert result.scheduler == f"scheduler {cluster.scheduler_address}"
     assert result.baked == [flaky.name] and (tmp_path / f".{flaky.name}.tried").exists()
     assert [f.index for f in result.failures] == [broken.index]
     assert _files(tmp_path / "run")["forest_trees/" + flaky.name + ".usdc"] == _files(root / "sync")[

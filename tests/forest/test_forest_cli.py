@@ -17,7 +17,7 @@ def run(capsys, *args):
 def test_help(capsys):
     code, out, _ = run(capsys, "forest", "--help")
     assert code == EXIT_OK
-    for text in ("usage: treesway forest", "SCENE-TOML", "--scheduler", "--workers", "--synchronous", "--threads",
+    for text in ("usage: treesway forest", "SCENE-TOML", "--scheduler", "--workers", "--synchronous", "--processes",
                  "--retries", "Exit status"):
         assert text in out
     code, out, _ = run(capsys, "--help")

@@ -549,7 +549,7 @@ def _run_dask(tasks: list[LayerTask], retries: int, done: Callable, *, scheduler
 
 
 def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | None = None, workers: int | None = None,
-                processes: bool = True, synchronous: bool = False, retries: int = DEFAULT_RETRIES,
+                processes: bool = False, synchronous: bool = False, retries: int = DEFAULT_RETRIES,
                 progress: Callable | None = None, hook: FailureHook | None = None,
                 trees: list[TreePlacement] | None = None) -> ForestResult:
     """Bake a forest: a layer per simulated or static tree and per prototype, then the forest stage.
@@ -559,7 +559,8 @@ def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | Non
         output: the forest stage (``.usda`` or ``.usdc``); the layers go to ``<stem>_trees/`` beside it.
         scheduler: address of a running Dask scheduler (``tcp://host:8786``); None starts a local cluster.
         workers: workers of the local cluster (default: the CPU count, at most one per task).
-        processes: the local cluster's workers are processes (True) or threads of this process.
+        processes: the local cluster's workers are processes (True) or threads of this process (False, the
+            default: measured faster for small trees on a 2-core machine, docs/forest.md).
         synchronous: run every task in this process, one after the other (tests, debugging; no Dask).
         retries: tries after the first for a task that raises.
         progress: called as ``progress(trees_done, tree_count)`` as layers finish (skipped ones first).

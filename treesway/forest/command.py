@@ -21,8 +21,9 @@ def add_forest_arguments(p, number) -> None:
                         "cluster on this machine")
     d.add_argument("--workers", type=number(minimum=1, integer=True, label="count"), default=None, metavar="N",
                    help="workers of the local cluster, one thread each (default: the CPU count)")
-    d.add_argument("--threads", action="store_true",
-                   help="the local cluster's workers are threads of this process (default: processes)")
+    d.add_argument("--processes", action="store_true",
+                   help="the local cluster's workers are processes (default: threads of this process, which "
+                        "start at once; processes pay a start-up per worker but no shared interpreter lock)")
     d.add_argument("--synchronous", action="store_true",
                    help="bake every tree in this process, one after the other (no Dask; for tests and debugging)")
     d.add_argument("--retries", type=number(minimum=0, integer=True, label="count"), default=None, metavar="N",
@@ -37,10 +38,10 @@ def run_forest(ns, say, *, progress, failed) -> int:
     from treesway.forest.scene import load_scene
     from treesway.values import UsageError, check_suffix
 
-    if ns.synchronous and (ns.scheduler or ns.workers or ns.threads):
-        raise UsageError("--synchronous bakes in this process: give it without --scheduler, --workers or --threads")
-    if ns.scheduler and (ns.workers or ns.threads):
-        raise UsageError("--workers and --threads are for the local cluster: an existing one (--scheduler) has its own")
+    if ns.synchronous and (ns.scheduler or ns.workers or ns.processes):
+        raise UsageError("--synchronous bakes in this process: give it without --scheduler, --workers or --processes")
+    if ns.scheduler and (ns.workers or ns.processes):
+        raise UsageError("--workers and --processes are for the local cluster: an existing one (--scheduler) has its own")
     out = Path(ns.output)
     if out.suffix.lower() not in (".usda", ".usdc"):
         check_suffix(out, "usd", name="--output")
@@ -50,7 +51,7 @@ def run_forest(ns, say, *, progress, failed) -> int:
     say(f"scene {scene.name or Path(ns.scene).stem}: {scene.count} trees of {len(scene.species)} species on "
         f"{scene.area[0]:g} x {scene.area[1]:g} m, {scene.duration:g} s at {scene.frame_rate:g} fps")
     with progress(ns.quiet, 1, label="baking trees", unit="trees") as bar:
-        result = bake_forest(scene, out, scheduler=ns.scheduler, workers=ns.workers, processes=not ns.threads,
+        result = bake_forest(scene, out, scheduler=ns.scheduler, workers=ns.workers, processes=ns.processes,
                              synchronous=ns.synchronous,
                              retries=DEFAULT_RETRIES if ns.retries is None else ns.retries, progress=bar)
     kinds = result.kind_counts()
