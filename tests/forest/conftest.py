@@ -1,4 +1,8 @@
-"""A tiny 20-tree forest scene for the forest tests (a handful of nodes per tree, 0.5 s at 12 fps)."""
+"""A tiny 20-tree forest scene for the forest tests (a handful of nodes per tree, 0.5 s at 12 fps).
+
+The trees stand in a strip running away from the camera (1 to 160 m), so the level of detail gives
+every kind of layer: a simulated tree near the camera, still trees, and prototype instances far off.
+"""
 
 from __future__ import annotations
 
@@ -11,9 +15,10 @@ TWIG = DATA / "twig.rules"
 
 SCENE_TEXT = """\
 name = "test_forest"
-seed = 5
+seed = 2
 count = 20
-area = [20.0, 12.0]
+area = [8.0, 160.0]
+center = [0.0, 81.0]
 duration = 0.5
 frame-rate = 12.0
 prototype-count = 2
@@ -24,11 +29,11 @@ weight = 1.0
 spacing = 1.2
 
 [camera]
-position = [0.0, -12.0, 1.6]
-target = [0.0, 0.0, 1.0]
+position = [0.0, 0.0, 1.5]
+target = [0.0, 100.0, 1.0]
 vertical-fov = 40.0
-width = 640
-height = 360
+width = 960
+height = 540
 
 [wind]
 kind = "turbulent"

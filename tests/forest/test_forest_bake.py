@@ -60,7 +60,7 @@ def test_stage_opens_and_every_tree_composes(baked):
     assert stage.GetStartTimeCode() == 0.0 and stage.GetEndTimeCode() == 6.0
     assert stage.GetDefaultPrim().GetPath() == Sdf.Path("/Forest")
     meta = stage.GetRootLayer().customLayerData["treeswayForest"]
-    assert meta["treeCount"] == 20 and meta["scene"]["seed"] == 5
+    assert meta["treeCount"] == 20 and meta["scene"]["seed"] == 2
     kinds = {}
     cache = UsdSkel.Cache()
     for tree, lod in zip(sync.trees, sync.lods):
@@ -82,6 +82,9 @@ def test_stage_opens_and_every_tree_composes(baked):
         assert query.GetAnimQuery(), f"{prim.GetPath()} has no animation"
         kinds[lod.kind] = kinds.get(lod.kind, 0) + 1
     assert sum(kinds.values()) == 20
+    # the scene is made to give every kind of layer: simulated (payload), still (payload), instanced
+    assert kinds.get("static", 0) and kinds.get("prototype", 0) and kinds.get("full", 0) + kinds.get("modal", 0)
+    assert len(stage.GetPrototypes()) >= 1
 
 
 def test_instances_run_offset_in_time(baked):
@@ -142,20 +145,31 @@ def test_a_failing_tree_is_reported_and_the_rest_are_written(baked, tmp_path):
     shutil.copytree(root / "sync", tmp_path / "run")
     out = tmp_path / "run" / "forest.usda"
     own = [t for t in sync.tasks if t.kind != "prototype"]
+    proto = next(t for t in sync.tasks if t.kind == "prototype")
     broken, other = own[0], own[1]
-    for task in (broken, other):
+    for task in (broken, other, proto):
         (trees_folder(out) / f"{task.name}.usdc").unlink()
-    result = bake_forest(scene, out, synchronous=True, retries=1, hook=FailureHook(fail=frozenset({broken.name})))
+    hook = FailureHook(fail=frozenset({broken.name, proto.name}))
+    result = bake_forest(scene, out, synchronous=True, retries=1, hook=hook)
     assert not result.ok and result.baked == [other.name]
-    (failure,) = result.failures
+    by_layer = {f.layer: f for f in result.failures}
+    assert sorted(by_layer) == sorted([broken.name, proto.name])
+    failure = by_layer[broken.name]
     assert failure.index == broken.index and failure.name == f"Tree_{broken.index:04d}"
+    assert failure.trees == (broken.index,)
     assert "forced failure" in failure.error and "RuntimeError" in failure.error
+    instances = [t.index for t, lod in zip(sync.trees, sync.lods)
+                 if lod.kind == "prototype" and f"prototype_{t.species}_{lod.prototype}" == proto.name]
+    assert by_layer[proto.name].trees == tuple(instances) and instances
     stage = Usd.Stage.Open(str(out), Usd.Stage.LoadAll)
-    assert not stage.GetPrimAtPath(f"/Forest/Trees/{failure.name}").IsValid()
-    written = [p for p in stage.GetPrimAtPath("/Forest/Trees").GetChildren()]
-    assert len(written) == 19 and all(p.GetChild("Tree").IsA(UsdSkel.Root) for p in written)
-    assert stage.GetRootLayer().customLayerData["treeswayForest"]["leftOut"] == [
-        f"{failure.name} (layer {broken.name})"]
+    if hasattr(stage, "GetCompositionErrors"):
+        assert list(stage.GetCompositionErrors()) == []
+    left_out = {failure.index, *instances}
+    for t in sync.trees:
+        assert stage.GetPrimAtPath(f"/Forest/Trees/{t.name}").IsValid() == (t.index not in left_out)
+    written = stage.GetPrimAtPath("/Forest/Trees").GetChildren()
+    assert len(written) == 20 - len(left_out) and all(p.GetChild("Tree").IsA(UsdSkel.Root) for p in written)
+    assert len(stage.GetRootLayer().customLayerData["treeswayForest"]["leftOut"]) == len(left_out)
 
 
 def test_dask_retries_a_flaky_tree_on_an_existing_cluster(baked, tmp_path):

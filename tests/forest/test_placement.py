@@ -37,12 +37,12 @@ def test_spacing_by_species_size_and_inside_the_area(tmp_path):
     need = 0.5 * (spacing[:, None] + spacing[None, :])
     off = ~np.eye(len(p), dtype=bool)
     assert np.all(d[off] >= need[off] - 1e-12)
-    assert np.all(np.abs(p[:, 0]) <= 10.0) and np.all(np.abs(p[:, 1]) <= 6.0) and np.all(p[:, 2] == 0.0)
+    assert np.all(np.abs(p[:, 0]) <= 4.0) and np.all(np.abs(p[:, 1] - 81.0) <= 80.0) and np.all(p[:, 2] == 0.0)
     assert {t.species for t in trees} == {"twig", "big"}
 
 
 def test_species_share_follows_the_weights(tmp_path):
-    text = (SCENE_TEXT.replace("count = 20", "count = 400").replace("area = [20.0, 12.0]", "area = [80.0, 80.0]")
+    text = (SCENE_TEXT.replace("count = 20", "count = 400").replace("area = [8.0, 160.0]", "area = [80.0, 80.0]")
             + '\n[[species]]\ntree = "{twig}"\nname = "rare"\nweight = 0.25\nspacing = 1.2\n')
     trees = place_trees(load_scene(write_scene(tmp_path, text)))
     rare = sum(t.species == "rare" for t in trees) / len(trees)
@@ -50,8 +50,8 @@ def test_species_share_follows_the_weights(tmp_path):
 
 
 def test_a_full_area_says_how_many_fit(tmp_path):
-    scene = load_scene(write_scene(tmp_path, SCENE_TEXT.replace("count = 20", "count = 400")))
-    with pytest.raises(PlacementError, match=r"placed \d+ of 400 trees"):
+    scene = load_scene(write_scene(tmp_path, SCENE_TEXT.replace("count = 20", "count = 1500")))
+    with pytest.raises(PlacementError, match=r"placed \d+ of 1500 trees"):
         place_trees(scene)
 
 
@@ -62,6 +62,7 @@ def test_height_map_ground(tmp_path):
     ramp = np.tile((np.arange(26) * 10).astype(np.uint8), (16, 1))
     Image.fromarray(ramp, mode="L").save(tmp_path / "ramp.png")
     text = SCENE_TEXT + '\n[ground]\nkind = "heightmap"\nimage = "ramp.png"\nsize = [26.0, 16.0]\nheight-range = [1.0, 6.1]\n'
+    text = text.replace("area = [8.0, 160.0]", "area = [20.0, 12.0]").replace("center = [0.0, 81.0]", "center = [0.0, 0.0]")
     scene = load_scene(write_scene(tmp_path, text))
     # pixel centre of column c is at x = -13 + c + 0.5: height 1 + 5.1 * (10 c / 255)
     x = np.array([-12.5, 0.5, 3.25])

@@ -27,7 +27,7 @@ def test_sample_scene_reads():
 def test_density_gives_the_count_and_defaults(tmp_path):
     text = SCENE_TEXT.replace("count = 20\n", "density = 0.05\n").replace("prototype-count = 2\n", "")
     scene = load_scene(write_scene(tmp_path, text))
-    assert scene.count == round(0.05 * 20.0 * 12.0) == 12
+    assert scene.count == round(0.05 * 8.0 * 160.0) == 64
     assert scene.density == 0.05 and scene.prototype_count == 3 and scene.pixel_tolerance == 0.5
     assert scene.ground.kind == "flat" and scene.ground.height == 0.0
 
@@ -53,7 +53,7 @@ def _line_of(tmp_path, needle: str) -> int:
 
 
 def test_unknown_top_level_key_is_placed(tmp_path):
-    err = _error(tmp_path, "seed = 5\n", "seed = 5\ncuont = 3\n")
+    err = _error(tmp_path, "seed = 2\n", "seed = 2\ncuont = 3\n")
     assert err.source.endswith("scene.toml")
     assert err.line == _line_of(tmp_path, "cuont") and err.column == 1
     assert "'cuont'" in str(err) and "count" in str(err)
@@ -63,7 +63,7 @@ def test_bad_value_in_a_table_names_key_line_and_column(tmp_path):
     err = _error(tmp_path, "vertical-fov = 40.0", "vertical-fov = 190.0")
     assert err.line == _line_of(tmp_path, "vertical-fov") and err.column == 1
     assert "[camera] vertical-fov" in str(err) and "190" in str(err)
-    err = _error(tmp_path, "width = 640", "width = 6.5")
+    err = _error(tmp_path, "width = 960", "width = 6.5")
     assert err.line == _line_of(tmp_path, "width") and "integer" in str(err)
 
 
@@ -112,10 +112,10 @@ def test_height_map_must_cover_the_area(tmp_path):
     text = SCENE_TEXT + '\n[ground]\nkind = "heightmap"\nimage = "h.png"\nsize = [10.0, 10.0]\n'
     err = _error(tmp_path, SCENE_TEXT, text)
     assert "beyond the height map" in str(err) and err.line == _line_of(tmp_path, "area")
-    scene = load_scene(write_scene(tmp_path, text.replace("size = [10.0, 10.0]", "size = [30.0, 30.0]")))
-    assert scene.ground.kind == "heightmap" and math.isclose(scene.ground.size[0], 30.0)
+    scene = load_scene(write_scene(tmp_path, text.replace("size = [10.0, 10.0]", "size = [30.0, 330.0]")))
+    assert scene.ground.kind == "heightmap" and math.isclose(scene.ground.size[1], 330.0)
 
 
 def test_bad_toml_is_placed(tmp_path):
-    err = _error(tmp_path, "seed = 5", "seed = = 5")
-    assert err.line == _line_of(tmp_path, "seed = = 5") and "not valid TOML" in str(err)
+    err = _error(tmp_path, "seed = 2", "seed = = 2")
+    assert err.line == _line_of(tmp_path, "seed = = 2") and "not valid TOML" in str(err)
