@@ -2,6 +2,8 @@
 
 TOML configs: `treesway bake --config samples/X.toml` with a short duration (the flag overrides the
 file). Python scripts: run with TREESWAY_SAMPLE_QUICK=1, which each script reads to shorten itself.
+Forest scenes (`samples/forest_*.toml`, for `treesway forest`): read and placed here (a whole forest
+bake is tested on a tiny scene in tests/forest).
 """
 
 import os
@@ -15,7 +17,8 @@ from growth.lsystem import load_rules
 from treesway.cli import EXIT_OK, main
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
-CONFIGS = sorted(SAMPLES.glob("*.toml"))
+FORESTS = sorted(SAMPLES.glob("forest_*.toml"))
+CONFIGS = sorted(set(SAMPLES.glob("*.toml")) - set(FORESTS))
 SCRIPTS = sorted(SAMPLES.glob("*.py"))
 RULES = sorted(SAMPLES.glob("*.rules"))
 
@@ -40,6 +43,16 @@ def test_config_bakes(path, tmp_path, monkeypatch, capsys):
         if config.get(key):
             written = tmp_path / config[key]
             assert written.is_file() and written.stat().st_size > 0, key
+
+
+@pytest.mark.parametrize("path", FORESTS, ids=lambda p: p.name)
+def test_forest_scene_reads_and_places(path):
+    from treesway.forest.placement import place_trees
+    from treesway.forest.scene import load_scene
+
+    scene = load_scene(path)
+    trees = place_trees(scene)
+    assert len(trees) == scene.count and {t.species for t in trees} <= {s.name for s in scene.species}
 
 
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)

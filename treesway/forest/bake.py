@@ -36,6 +36,7 @@ import numpy as np
 
 from treesway import __version__
 from treesway.config import BakeSettings, WindSettings
+from treesway.forest.lod import LOD_KINDS
 from treesway.forest.placement import TreePlacement, place_trees
 from treesway.forest.scene import Scene
 
@@ -43,7 +44,6 @@ __all__ = ["LayerTask", "LayerResult", "TreeFailure", "ForestResult", "FailureHo
            "plan_tasks", "settings_hash", "layer_hash", "apply_overrides", "trees_folder",
            "DEFAULT_RETRIES", "LOD_KINDS"]
 
-LOD_KINDS = ("full", "modal", "prototype", "static")
 DEFAULT_RETRIES = 2  # tries after the first, for a task that raises
 LAYER_SUFFIX = ".usdc"
 _FOREST_KEY = "treeswayForest"  # the layer's customLayerData key of the forest record
@@ -264,8 +264,11 @@ def _task_hash(kind: str, settings: BakeSettings, position, yaw: float, wind: Wi
     data = settings.to_dict()
     for k in ("output", "preview", "gif", "motion"):
         data.pop(k, None)
+    digest = _file_digest(settings.tree)
+    if digest is not None:  # a rule file counts by its bytes, not by where it lies (a moved project resumes)
+        data["tree"] = Path(settings.tree).name
     record = {"kind": kind, "settings": data, "position": [float(v) for v in position], "yaw": float(yaw),
-              "wind": {"kind": wind.kind, "options": wind.options}, "ruleDigest": _file_digest(settings.tree)}
+              "wind": {"kind": wind.kind, "options": wind.options}, "ruleDigest": digest}
     return settings_hash(record)
 
 
@@ -280,7 +283,8 @@ def _plan_lod(trees: list[TreePlacement], scene: Scene, camera) -> list:
     from treesway.forest.lod import plan_lod
 
     lods = plan_lod(trees, camera, tolerance_px=scene.pixel_tolerance, duration=scene.duration,
-                    frame_rate=scene.frame_rate, **_lod_options(plan_lod, scene))
+                    frame_rate=scene.frame_rate, wind_settings=scene.wind, settings=scene.bake,
+                    prototype_count=scene.prototype_count, seed=scene.seed)
     if len(lods) != len(trees):
         raise RuntimeError(f"plan_lod gave {len(lods)} levels of detail for {len(trees)} trees")
     for tree, lod in zip(trees, lods):
@@ -289,18 +293,6 @@ def _plan_lod(trees: list[TreePlacement], scene: Scene, camera) -> list:
         if lod.kind == "prototype" and lod.prototype is None:
             raise RuntimeError(f"plan_lod made tree {tree.index} a prototype instance without a prototype id")
     return lods
-
-
-def _lod_options(plan_lod, scene: Scene) -> dict:
-    """The scene's settings ``plan_lod`` takes beyond the required ones (prototype count, wind, seed, bake settings)."""
-    import inspect
-
-    offered = {"prototype_count": scene.prototype_count, "wind_settings": scene.wind, "seed": scene.seed,
-               "settings": scene.bake, "scene": scene}
-    params = inspect.signature(plan_lod).parameters
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        return {}
-    return {k: v for k, v in offered.items() if k in params}
 
 
 PLAN_FILE = "lod_plan.json"  # the level-of-detail plan kept beside the layers (a re-run reuses it)
@@ -588,7 +580,8 @@ def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | Non
         raise ValueError(f"retries must be >= 0, got {retries}")
     folder = trees_folder(out)
     folder.mkdir(exist_ok=True)
-    trees, lods, tasks, layer_of = plan_tasks(scene, out, trees=trees, hook=hook)
+    # absolute layer paths: a worker of another process (or machine, on a shared file system) may run elsewhere
+    trees, lods, tasks, layer_of = plan_tasks(scene, out.resolve(), trees=trees, hook=hook)
     seconds = {"plan": time.perf_counter() - t_start}
     result = ForestResult(output=None, folder=folder, trees=trees, lods=lods, tasks=tasks)
     todo = []

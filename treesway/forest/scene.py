@@ -176,6 +176,8 @@ class Scene:
             return list(v) if isinstance(v, tuple) else v
 
         ground = {k.replace("_", "-"): plain(v) for k, v in dataclasses.asdict(self.ground).items() if v is not None}
+        if self.ground.kind == "flat":
+            ground = {"kind": "flat", "height": self.ground.height}
         camera = {k.replace("_", "-"): plain(v) for k, v in dataclasses.asdict(self.camera).items()}
         bake = {k: v for k, v in self.bake.to_dict().items()
                 if k not in BAKE_KEYS_OWNED_BY_SCENE and v not in ({}, None)}
@@ -393,7 +395,7 @@ def _species(r: _Reader, value, folder: Path) -> tuple[SpeciesEntry, ...]:
                 p = folder / p
             if not p.is_file():
                 raise r.fail(f"[[species]] #{i + 1} tree = {tree!r}: file not found ({p})", "species", "tree", i)
-            source = os.path.normpath(p)
+            source = os.path.abspath(p)  # workers may run in another folder
             name = Path(tree).stem
         else:
             if tree not in preset_names():
@@ -450,7 +452,7 @@ def _ground(r: _Reader, t: dict, folder: Path) -> Ground:
     if rng[1] < rng[0]:
         raise r.fail(f"[ground] height-range = {list(rng)}: the first (black) must not be above the second (white)",
                      "ground", "height-range")
-    return Ground(kind="heightmap", image=os.path.normpath(image), size=size, height_range=rng)
+    return Ground(kind="heightmap", image=os.path.abspath(image), size=size, height_range=rng)
 
 
 def _camera(r: _Reader, t: dict) -> CameraSettings:
