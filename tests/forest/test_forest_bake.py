@@ -87,6 +87,28 @@ def test_stage_opens_and_every_tree_composes(baked):
     assert len(stage.GetPrototypes()) >= 1
 
 
+def _validation_errors(stage) -> list:
+    """Every error of USD's own validators (UsdValidation, all registered ones) on the composed stage."""
+    UsdValidation = pytest.importorskip("pxr.UsdValidation")
+    import pxr.UsdGeom  # noqa: F401  (the schema libraries register their validators on import)
+    import pxr.UsdShade  # noqa: F401
+    import pxr.UsdSkel  # noqa: F401
+
+    registry = UsdValidation.ValidationRegistry()
+    validators = [registry.GetOrLoadValidatorByName(m.name) for m in registry.GetAllValidatorMetadata()]
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in UsdValidation.ValidationContext(validators).Validate(stage)]
+
+
+def test_usd_validators_report_no_errors(baked, tmp_path):
+    _, root, _, _ = baked
+    stage = Usd.Stage.Open(str(root / "sync" / "forest.usda"), Usd.Stage.LoadAll)
+    assert _validation_errors(stage) == []
+    # the check can fail: a stage without its metadata and with a payload to nothing
+    bad = Usd.Stage.CreateNew(str(tmp_path / "bad.usda"))
+    bad.DefinePrim("/Forest/Tree").GetPayloads().AddPayload("./missing.usdc")
+    assert _validation_errors(bad)
+
+
 def test_instances_run_offset_in_time(baked):
     _, root, sync, _ = baked
     layer = Sdf.Layer.FindOrOpen(str(root / "sync" / "forest.usda"))
