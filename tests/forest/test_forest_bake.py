@@ -162,6 +162,28 @@ def test_resume_bakes_only_the_missing_layers(baked, tmp_path):
     assert _files(tmp_path / "run") == _files(root / "sync")
 
 
+def test_a_bake_stopped_half_way_resumes_with_the_rest(baked, tmp_path):
+    scene, root, sync, _ = baked
+    shutil.copytree(root / "sync", tmp_path / "run")
+    out = tmp_path / "run" / "forest.usda"
+    for task in sync.tasks:
+        (trees_folder(out) / f"{task.name}.usdc").unlink()
+    out.unlink()
+
+    def interrupt(done, total):  # Ctrl-C once three layers are written
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        bake_forest(scene, out, synchronous=True, progress=interrupt)
+    written = sorted(p.stem for p in trees_folder(out).glob("*.usdc"))
+    assert len(written) == 3 and not out.exists()
+    assert not [p for p in trees_folder(out).iterdir() if p.name.startswith(".")]  # no half-written file
+    again = bake_forest(scene, out, synchronous=True)
+    assert sorted(again.skipped) == written and again.baked == sorted(set(t.name for t in sync.tasks) - set(written))
+    assert _files(tmp_path / "run") == _files(root / "sync")
+
+
 def test_a_failing_tree_is_reported_and_the_rest_are_written(baked, tmp_path):
     scene, root, sync, _ = baked
     shutil.copytree(root / "sync", tmp_path / "run")
