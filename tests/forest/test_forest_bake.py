@@ -4,7 +4,9 @@ resume by settings hash, and failures that are retried, reported and never cost 
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import warnings
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,14 @@ from treesway.forest.scene import load_scene
 
 pxr = pytest.importorskip("pxr")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel  # noqa: E402
+
+
+@contextlib.contextmanager
+def _port_taken_is_fine():
+    """The scheduler's HTTP server takes another port when 8787 is in use (other jobs on the machine)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+        yield
 
 
 def _files(folder: Path) -> dict[str, bytes]:
@@ -228,7 +238,8 @@ def test_dask_retries_a_flaky_tree_on_an_existing_cluster(baked, tmp_path):
     from dask.distributed import LocalCluster
 
     # an existing cluster, reached by its address (`--scheduler ADDRESS`)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with _port_taken_is_fine(), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         result = bake_forest(scene, out, scheduler=cluster.scheduler_address, retries=1, hook=hook)
     assert result.scheduler == f"scheduler {cluster.scheduler_address}"
     assert result.baked == [flaky.name] and (tmp_path / f".{flaky.name}.tried").exists()

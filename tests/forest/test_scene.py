@@ -101,6 +101,8 @@ def test_bake_table_takes_bake_keys_but_not_the_scenes(tmp_path):
     assert scene.bake.integrator == "modal" and scene.bake.mesh_sides == 5
     err = _error(tmp_path, "intensity = 0.25\n", 'intensity = 0.25\n\n[bake]\nduration = 3.0\n')
     assert "[bake] duration" in str(err) and err.line == _line_of(tmp_path, "duration = 3.0")
+    err = _error(tmp_path, "intensity = 0.25\n", 'intensity = 0.25\n\n[bake]\nup-axis = "Y"\n')
+    assert "Z-up" in str(err) and err.line == _line_of(tmp_path, "up-axis")
     err = _error(tmp_path, "intensity = 0.25\n", 'intensity = 0.25\n\n[bake]\nmesh-sides = 2\n')
     assert "mesh-sides" in str(err) and err.line == _line_of(tmp_path, "mesh-sides")
 

@@ -187,6 +187,11 @@ class ForestResult:
     def ok(self) -> bool:
         return not self.failures
 
+    @property
+    def node_steps(self) -> int:
+        """Nodes times frames simulated by this run's layers (0 for still trees and skipped layers)."""
+        return sum(r.node_steps for r in self.results.values())
+
     def kind_counts(self) -> dict:
         out = {k: 0 for k in LOD_KINDS}
         for lod in self.lods:
@@ -285,14 +290,20 @@ def _plan_lod(trees: list[TreePlacement], scene: Scene, camera) -> list:
     lods = plan_lod(trees, camera, tolerance_px=scene.pixel_tolerance, duration=scene.duration,
                     frame_rate=scene.frame_rate, wind_settings=scene.wind, settings=scene.bake,
                     prototype_count=scene.prototype_count, seed=scene.seed)
+    _check_lods(trees, lods)
+    return lods
+
+
+def _check_lods(trees: list[TreePlacement], lods: list) -> None:
     if len(lods) != len(trees):
         raise RuntimeError(f"plan_lod gave {len(lods)} levels of detail for {len(trees)} trees")
     for tree, lod in zip(trees, lods):
         if lod.kind not in LOD_KINDS:
-            raise RuntimeError(f"plan_lod gave tree {tree.index} the kind {lod.kind!r}; valid: {', '.join(LOD_KINDS)}")
+            raise RuntimeError(f"plan_lod gave tree {getattr(tree, 'index', '?')} the kind {lod.kind!r}; valid: "
+                               f"{', '.join(LOD_KINDS)}")
         if lod.kind == "prototype" and lod.prototype is None:
-            raise RuntimeError(f"plan_lod made tree {tree.index} a prototype instance without a prototype id")
-    return lods
+            raise RuntimeError(f"plan_lod made tree {getattr(tree, 'index', '?')} a prototype instance without a "
+                               "prototype id")
 
 
 PLAN_FILE = "lod_plan.json"  # the level-of-detail plan kept beside the layers (a re-run reuses it)
@@ -312,8 +323,10 @@ def _load_plan(path: Path, key: str, count: int) -> list | None:
         data = json.loads(path.read_text(encoding="utf-8"))
         if data.get("key") != key or len(data.get("lods", ())) != count:
             return None
-        return [TreeLod(**d) for d in data["lods"]]
-    except (OSError, ValueError, TypeError, AttributeError):
+        lods = [TreeLod(**d) for d in data["lods"]]
+        _check_lods([None] * count, lods)
+        return lods
+    except (OSError, ValueError, TypeError, AttributeError, RuntimeError):
         return None
 
 
@@ -515,9 +528,13 @@ def _run_dask(tasks: list[LayerTask], retries: int, done: Callable, *, scheduler
         client = Client(scheduler, timeout="20s")
         what = f"scheduler {scheduler}"
     else:
+        import warnings
+
         n = max(1, min(workers or os.cpu_count() or 1, len(tasks) or 1))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with warnings.catch_warnings():  # the scheduler's HTTP server takes another port when 8787 is taken
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
         client = Client(cluster)
         what = f"local cluster ({n} worker{'s' if n != 1 else ''}, {'processes' if processes else 'threads'})"
     run = uuid.uuid4().hex[:8]  # keys of this run only (a long-lived scheduler may hold an earlier run's)

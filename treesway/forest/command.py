@@ -57,8 +57,8 @@ def run_forest(ns, say, *, progress, failed) -> int:
     kinds = result.kind_counts()
     say("level of detail: " + ", ".join(f"{n} {k}" for k, n in kinds.items()) +
         f" ({len(result.tasks)} layers: {len(result.baked)} baked, {len(result.skipped)} already there)")
-    say(f"baked on {result.scheduler} in {result.seconds.get('bake', 0.0):.1f} s; wrote {result.output} and "
-        f"{result.folder}/")
+    say(f"baked on {result.scheduler} in {result.seconds.get('bake', 0.0):.1f} s ({result.node_steps:,} node-frames "
+        f"simulated); wrote {result.output} and {result.folder}/")
     if result.failures:
         for f in result.failures:
             print(f"treesway forest: failed: {f}", file=sys.stderr)

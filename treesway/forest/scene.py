@@ -59,7 +59,7 @@ SCENE_KEYS = ("name", "seed", "count", "density", "area", "center", "duration", 
 SCENE_TABLES = ("species", "ground", "camera", "wind", "bake")
 # BakeSettings fields the scene sets itself (not allowed in [bake]).
 BAKE_KEYS_OWNED_BY_SCENE = ("tree", "seed", "wind", "duration", "frame-rate", "output", "preview", "gif", "motion",
-                            "lod-tolerance", "lod-camera-distance", "lod-pixels")
+                            "lod-tolerance", "lod-camera-distance", "lod-pixels", "up-axis")
 # The most trees a scene may ask for (each is a task and a layer file).
 MAX_TREE_COUNT = 1_000_000
 
@@ -509,7 +509,10 @@ def _bake(r: _Reader, t: dict, folder: Path) -> BakeSettings:
         k = owned[0]
         top = k.replace("_", "-") if k.replace("_", "-") in SCENE_KEYS else None
         hint = (f" (the scene's {top} is the top-level key)" if top else
-                " (the scene sets it per tree)" if k != "wind" else " (the scene's wind is the [wind] table)")
+                " (the scene's wind is the [wind] table)" if k == "wind" else
+                " (a forest stage and its layers are Z-up)" if k.replace("_", "-") == "up-axis" else
+                " (the camera chooses each tree's level of detail)" if k.startswith("lod") else
+                " (the scene sets it per tree)")
         raise r.fail(f"[bake] {k} cannot be set here{hint}", "bake", k)
     settings = BakeSettings(preview=None)
     for k, v in t.items():  # one key at a time, so an error names its key and place
