@@ -4,7 +4,9 @@ resume by settings hash, and failures that are retried, reported and never cost 
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import warnings
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,14 @@ from treesway.forest.scene import load_scene
 
 pxr = pytest.importorskip("pxr")
 from pxr import Sdf, Usd, UsdGeom, UsdSkel  # noqa: E402
+
+
+@contextlib.contextmanager
+def _port_taken_is_fine():
+    """The scheduler's HTTP server takes another port when 8787 is in use (other jobs on the machine)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+        yield
 
 
 def _files(folder: Path) -> dict[str, bytes]:
@@ -60,7 +70,7 @@ def test_stage_opens_and_every_tree_composes(baked):
     assert stage.GetStartTimeCode() == 0.0 and stage.GetEndTimeCode() == 6.0
     assert stage.GetDefaultPrim().GetPath() == Sdf.Path("/Forest")
     meta = stage.GetRootLayer().customLayerData["treeswayForest"]
-    assert meta["treeCount"] == 20 and meta["scene"]["seed"] == 5
+    assert meta["treeCount"] == 20 and meta["scene"]["seed"] == 2
     kinds = {}
     cache = UsdSkel.Cache()
     for tree, lod in zip(sync.trees, sync.lods):
@@ -82,6 +92,31 @@ def test_stage_opens_and_every_tree_composes(baked):
         assert query.GetAnimQuery(), f"{prim.GetPath()} has no animation"
         kinds[lod.kind] = kinds.get(lod.kind, 0) + 1
     assert sum(kinds.values()) == 20
+    # the scene is made to give every kind of layer: simulated (payload), still (payload), instanced
+    assert kinds.get("static", 0) and kinds.get("prototype", 0) and kinds.get("full", 0) + kinds.get("modal", 0)
+    assert len(stage.GetPrototypes()) >= 1
+
+
+def _validation_errors(stage) -> list:
+    """Every error of USD's own validators (UsdValidation, all registered ones) on the composed stage."""
+    UsdValidation = pytest.importorskip("pxr.UsdValidation")
+    import pxr.UsdGeom  # noqa: F401  (the schema libraries register their validators on import)
+    import pxr.UsdShade  # noqa: F401
+    import pxr.UsdSkel  # noqa: F401
+
+    registry = UsdValidation.ValidationRegistry()
+    validators = [registry.GetOrLoadValidatorByName(m.name) for m in registry.GetAllValidatorMetadata()]
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in UsdValidation.ValidationContext(validators).Validate(stage)]
+
+
+def test_usd_validators_report_no_errors(baked, tmp_path):
+    _, root, _, _ = baked
+    stage = Usd.Stage.Open(str(root / "sync" / "forest.usda"), Usd.Stage.LoadAll)
+    assert _validation_errors(stage) == []
+    # the check can fail: a stage without its metadata and with a payload to nothing
+    bad = Usd.Stage.CreateNew(str(tmp_path / "bad.usda"))
+    bad.DefinePrim("/Forest/Tree").GetPayloads().AddPayload("./missing.usdc")
+    assert _validation_errors(bad)
 
 
 def test_instances_run_offset_in_time(baked):
@@ -102,16 +137,25 @@ def test_layers_hold_their_settings_hash(baked):
     scene, root, sync, _ = baked
     for task in sync.tasks:
         assert layer_hash(task.layer) == task.settings_hash and len(task.settings_hash) == 64
-    # another wind is another hash for every layer; the same scene the same hashes
+    # a re-run of the same scene reads the plan kept beside the layers: the same tasks, the same hashes
+    assert (trees_folder(root / "sync" / "forest.usda") / "lod_plan.json").is_file()
+    _, lods, again, _ = plan_tasks(scene, root / "sync" / "forest.usda")
+    assert [t.settings_hash for t in again] == [t.settings_hash for t in sync.tasks]
+    assert [lod.to_dict() for lod in lods] == [lod.to_dict() for lod in sync.lods]
+    # another wind, another place or another growth seed is another hash
     import dataclasses
 
     from treesway.config import WindSettings
+    from treesway.forest.bake import _task_hash
 
-    _, _, again, _ = plan_tasks(scene, root / "sync" / "forest.usda")
-    assert [t.settings_hash for t in again] == [t.settings_hash for t in sync.tasks]
-    windier = dataclasses.replace(scene, wind=WindSettings(kind="turbulent", options={"speed": 9.0}))
-    _, _, other, _ = plan_tasks(windier, root / "sync" / "forest.usda")
-    assert not {t.settings_hash for t in other} & {t.settings_hash for t in sync.tasks}
+    t = sync.tasks[0]
+    same = _task_hash(t.kind, t.settings, t.position, t.yaw, t.wind)
+    assert same == t.settings_hash
+    windier = WindSettings(kind="turbulent", options={**t.wind.options, "speed": 9.0})
+    assert _task_hash(t.kind, t.settings, t.position, t.yaw, windier) != same
+    assert _task_hash(t.kind, t.settings, (t.position[0] + 0.01, *t.position[1:]), t.yaw, t.wind) != same
+    assert _task_hash(t.kind, dataclasses.replace(t.settings, seed=t.settings.seed + 1), t.position, t.yaw,
+                      t.wind) != same
 
 
 def test_resume_bakes_only_the_missing_layers(baked, tmp_path):
@@ -128,28 +172,61 @@ def test_resume_bakes_only_the_missing_layers(baked, tmp_path):
     assert _files(tmp_path / "run") == _files(root / "sync")
 
 
+def test_a_bake_stopped_half_way_resumes_with_the_rest(baked, tmp_path):
+    scene, root, sync, _ = baked
+    shutil.copytree(root / "sync", tmp_path / "run")
+    out = tmp_path / "run" / "forest.usda"
+    for task in sync.tasks:
+        (trees_folder(out) / f"{task.name}.usdc").unlink()
+    out.unlink()
+
+    def interrupt(done, total):  # Ctrl-C once three layers are written
+        if done == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        bake_forest(scene, out, synchronous=True, progress=interrupt)
+    written = sorted(p.stem for p in trees_folder(out).glob("*.usdc"))
+    assert len(written) == 3 and not out.exists()
+    assert not [p for p in trees_folder(out).iterdir() if p.name.startswith(".")]  # no half-written file
+    again = bake_forest(scene, out, synchronous=True)
+    assert sorted(again.skipped) == written and again.baked == sorted(set(t.name for t in sync.tasks) - set(written))
+    assert _files(tmp_path / "run") == _files(root / "sync")
+
+
 def test_a_failing_tree_is_reported_and_the_rest_are_written(baked, tmp_path):
     scene, root, sync, _ = baked
     shutil.copytree(root / "sync", tmp_path / "run")
     out = tmp_path / "run" / "forest.usda"
     own = [t for t in sync.tasks if t.kind != "prototype"]
+    proto = next(t for t in sync.tasks if t.kind == "prototype")
     broken, other = own[0], own[1]
-    for task in (broken, other):
+    for task in (broken, other, proto):
         (trees_folder(out) / f"{task.name}.usdc").unlink()
-    result = bake_forest(scene, out, synchronous=True, retries=1, hook=FailureHook(fail=frozenset({broken.name})))
+    hook = FailureHook(fail=frozenset({broken.name, proto.name}))
+    result = bake_forest(scene, out, synchronous=True, retries=1, hook=hook)
     assert not result.ok and result.baked == [other.name]
-    (failure,) = result.failures
+    by_layer = {f.layer: f for f in result.failures}
+    assert sorted(by_layer) == sorted([broken.name, proto.name])
+    failure = by_layer[broken.name]
     assert failure.index == broken.index and failure.name == f"Tree_{broken.index:04d}"
+    assert failure.trees == (broken.index,)
     assert "forced failure" in failure.error and "RuntimeError" in failure.error
+    instances = [t.index for t, lod in zip(sync.trees, sync.lods)
+                 if lod.kind == "prototype" and f"prototype_{t.species}_{lod.prototype}" == proto.name]
+    assert by_layer[proto.name].trees == tuple(instances) and instances
     stage = Usd.Stage.Open(str(out), Usd.Stage.LoadAll)
-    assert not stage.GetPrimAtPath(f"/Forest/Trees/{failure.name}").IsValid()
-    written = [p for p in stage.GetPrimAtPath("/Forest/Trees").GetChildren()]
-    assert len(written) == 19 and all(p.GetChild("Tree").IsA(UsdSkel.Root) for p in written)
-    assert stage.GetRootLayer().customLayerData["treeswayForest"]["leftOut"] == [
-        f"{failure.name} (layer {broken.name})"]
+    if hasattr(stage, "GetCompositionErrors"):
+        assert list(stage.GetCompositionErrors()) == []
+    left_out = {failure.index, *instances}
+    for t in sync.trees:
+        assert stage.GetPrimAtPath(f"/Forest/Trees/{t.name}").IsValid() == (t.index not in left_out)
+    written = stage.GetPrimAtPath("/Forest/Trees").GetChildren()
+    assert len(written) == 20 - len(left_out) and all(p.GetChild("Tree").IsA(UsdSkel.Root) for p in written)
+    assert len(stage.GetRootLayer().customLayerData["treeswayForest"]["leftOut"]) == len(left_out)
 
 
-def test_dask_retries_a_flaky_tree(baked, tmp_path):
+def test_dask_retries_a_flaky_tree_on_an_existing_cluster(baked, tmp_path):
     scene, root, sync, _ = baked
     shutil.copytree(root / "sync", tmp_path / "run")
     out = tmp_path / "run" / "forest.usda"
@@ -158,7 +235,13 @@ def test_dask_retries_a_flaky_tree(baked, tmp_path):
     for task in (flaky, broken):
         (trees_folder(out) / f"{task.name}.usdc").unlink()
     hook = FailureHook(fail=frozenset({broken.name}), flaky=frozenset({flaky.name}), marker_folder=str(tmp_path))
-    result = bake_forest(scene, out, workers=2, processes=False, retries=1, hook=hook)
+    from dask.distributed import LocalCluster
+
+    # an existing cluster, reached by its address (`--scheduler ADDRESS`)
+    with _port_taken_is_fine(), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        result = bake_forest(scene, out, scheduler=cluster.scheduler_address, retries=1, hook=hook)
+    assert result.scheduler == f"scheduler {cluster.scheduler_address}"
     assert result.baked == [flaky.name] and (tmp_path / f".{flaky.name}.tried").exists()
     assert [f.index for f in result.failures] == [broken.index]
     assert _files(tmp_path / "run")["forest_trees/" + flaky.name + ".usdc"] == _files(root / "sync")[

@@ -28,7 +28,6 @@ import math
 import os
 import re
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -37,6 +36,7 @@ import numpy as np
 
 from treesway import __version__
 from treesway.config import BakeSettings, WindSettings
+from treesway.forest.lod import LOD_KINDS
 from treesway.forest.placement import TreePlacement, place_trees
 from treesway.forest.scene import Scene
 
@@ -44,7 +44,6 @@ __all__ = ["LayerTask", "LayerResult", "TreeFailure", "ForestResult", "FailureHo
            "plan_tasks", "settings_hash", "layer_hash", "apply_overrides", "trees_folder",
            "DEFAULT_RETRIES", "LOD_KINDS"]
 
-LOD_KINDS = ("full", "modal", "prototype", "static")
 DEFAULT_RETRIES = 2  # tries after the first, for a task that raises
 LAYER_SUFFIX = ".usdc"
 _FOREST_KEY = "treeswayForest"  # the layer's customLayerData key of the forest record
@@ -188,6 +187,11 @@ class ForestResult:
     def ok(self) -> bool:
         return not self.failures
 
+    @property
+    def node_steps(self) -> int:
+        """Nodes times frames simulated by this run's layers (0 for still trees and skipped layers)."""
+        return sum(r.node_steps for r in self.results.values())
+
     def kind_counts(self) -> dict:
         out = {k: 0 for k in LOD_KINDS}
         for lod in self.lods:
@@ -265,8 +269,11 @@ def _task_hash(kind: str, settings: BakeSettings, position, yaw: float, wind: Wi
     data = settings.to_dict()
     for k in ("output", "preview", "gif", "motion"):
         data.pop(k, None)
+    digest = _file_digest(settings.tree)
+    if digest is not None:  # a rule file counts by its bytes, not by where it lies (a moved project resumes)
+        data["tree"] = Path(settings.tree).name
     record = {"kind": kind, "settings": data, "position": [float(v) for v in position], "yaw": float(yaw),
-              "wind": {"kind": wind.kind, "options": wind.options}, "ruleDigest": _file_digest(settings.tree)}
+              "wind": {"kind": wind.kind, "options": wind.options}, "ruleDigest": digest}
     return settings_hash(record)
 
 
@@ -281,32 +288,62 @@ def _plan_lod(trees: list[TreePlacement], scene: Scene, camera) -> list:
     from treesway.forest.lod import plan_lod
 
     lods = plan_lod(trees, camera, tolerance_px=scene.pixel_tolerance, duration=scene.duration,
-                    frame_rate=scene.frame_rate, **_lod_options(plan_lod, scene))
+                    frame_rate=scene.frame_rate, wind_settings=scene.wind, settings=scene.bake,
+                    prototype_count=scene.prototype_count, seed=scene.seed)
+    _check_lods(trees, lods)
+    return lods
+
+
+def _check_lods(trees: list[TreePlacement], lods: list) -> None:
     if len(lods) != len(trees):
         raise RuntimeError(f"plan_lod gave {len(lods)} levels of detail for {len(trees)} trees")
     for tree, lod in zip(trees, lods):
         if lod.kind not in LOD_KINDS:
-            raise RuntimeError(f"plan_lod gave tree {tree.index} the kind {lod.kind!r}; valid: {', '.join(LOD_KINDS)}")
+            raise RuntimeError(f"plan_lod gave tree {getattr(tree, 'index', '?')} the kind {lod.kind!r}; valid: "
+                               f"{', '.join(LOD_KINDS)}")
         if lod.kind == "prototype" and lod.prototype is None:
-            raise RuntimeError(f"plan_lod made tree {tree.index} a prototype instance without a prototype id")
-    return lods
+            raise RuntimeError(f"plan_lod made tree {getattr(tree, 'index', '?')} a prototype instance without a "
+                               "prototype id")
 
 
-def _lod_options(plan_lod, scene: Scene) -> dict:
-    """The scene's settings ``plan_lod`` takes beyond the required ones (prototype count, wind, seed, bake settings)."""
-    import inspect
+PLAN_FILE = "lod_plan.json"  # the level-of-detail plan kept beside the layers (a re-run reuses it)
 
-    offered = {"prototype_count": scene.prototype_count, "wind_settings": scene.wind, "seed": scene.seed,
-               "settings": scene.bake, "scene": scene}
-    params = inspect.signature(plan_lod).parameters
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        return {}
-    return {k: v for k, v in offered.items() if k in params}
+
+def _plan_key(scene: Scene, trees: list[TreePlacement]) -> str:
+    """What a plan depends on: the scene, the placements, the bytes of the rule files, the package version."""
+    return settings_hash({"scene": scene.to_dict(), "trees": [t.to_dict() for t in trees],
+                          "rules": sorted({s.source: _file_digest(s.source) for s in scene.species}.items())})
+
+
+def _load_plan(path: Path, key: str, count: int) -> list | None:
+    """The plan kept at ``path`` when it was made for ``key`` (else None: plan again)."""
+    from treesway.forest.lod import TreeLod
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if data.get("key") != key or len(data.get("lods", ())) != count:
+            return None
+        lods = [TreeLod(**d) for d in data["lods"]]
+        _check_lods([None] * count, lods)
+        return lods
+    except (OSError, ValueError, TypeError, AttributeError, RuntimeError):
+        return None
+
+
+def _save_plan(path: Path, key: str, lods: list) -> None:
+    from growth.atomic import write_text_atomic
+
+    data = {"key": key, "treeswayVersion": __version__, "lods": [dataclasses.asdict(lod) for lod in lods]}
+    write_text_atomic(path, json.dumps(data, sort_keys=True, indent=1, default=_json_default) + "\n")
 
 
 def plan_tasks(scene: Scene, output: str | os.PathLike, *, trees: list[TreePlacement] | None = None,
-               hook: FailureHook | None = None) -> tuple[list, list, list, dict]:
+               hook: FailureHook | None = None, reuse_plan: bool = True) -> tuple[list, list, list, dict]:
     """Trees, their levels of detail, the layer tasks, and which layer each tree uses.
+
+    The level of detail (:func:`treesway.forest.lod.plan_lod`, which runs each species' trials) is kept
+    in ``<output stem>_trees/lod_plan.json`` with a hash of what it depends on; a re-run of the same
+    scene reuses it (``reuse_plan``), so it is not planned again. The folder must exist to keep it.
 
     Returns:
         ``(trees, lods, tasks, layer_of)``: ``layer_of[index]`` is the name of the layer tree
@@ -314,8 +351,13 @@ def plan_tasks(scene: Scene, output: str | os.PathLike, *, trees: list[TreePlace
     """
     folder = trees_folder(output)
     trees = place_trees(scene) if trees is None else trees
-    camera = scene.camera.build()
-    lods = _plan_lod(trees, scene, camera)
+    plan_path = folder / PLAN_FILE
+    key = _plan_key(scene, trees)
+    lods = _load_plan(plan_path, key, len(trees)) if reuse_plan else None
+    if lods is None:
+        lods = _plan_lod(trees, scene, scene.camera.build())
+        if folder.is_dir():
+            _save_plan(plan_path, key, lods)
     tasks: list[LayerTask] = []
     layer_of: dict[int, str] = {}
     prototypes: dict[tuple[str, int], list[int]] = {}
@@ -486,9 +528,13 @@ def _run_dask(tasks: list[LayerTask], retries: int, done: Callable, *, scheduler
         client = Client(scheduler, timeout="20s")
         what = f"scheduler {scheduler}"
     else:
+        import warnings
+
         n = max(1, min(workers or os.cpu_count() or 1, len(tasks) or 1))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with warnings.catch_warnings():  # the scheduler's HTTP server takes another port when 8787 is taken
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
         client = Client(cluster)
         what = f"local cluster ({n} worker{'s' if n != 1 else ''}, {'processes' if processes else 'threads'})"
     run = uuid.uuid4().hex[:8]  # keys of this run only (a long-lived scheduler may hold an earlier run's)
@@ -512,7 +558,7 @@ def _run_dask(tasks: list[LayerTask], retries: int, done: Callable, *, scheduler
 
 
 def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | None = None, workers: int | None = None,
-                processes: bool = True, synchronous: bool = False, retries: int = DEFAULT_RETRIES,
+                processes: bool = False, synchronous: bool = False, retries: int = DEFAULT_RETRIES,
                 progress: Callable | None = None, hook: FailureHook | None = None,
                 trees: list[TreePlacement] | None = None) -> ForestResult:
     """Bake a forest: a layer per simulated or static tree and per prototype, then the forest stage.
@@ -522,7 +568,8 @@ def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | Non
         output: the forest stage (``.usda`` or ``.usdc``); the layers go to ``<stem>_trees/`` beside it.
         scheduler: address of a running Dask scheduler (``tcp://host:8786``); None starts a local cluster.
         workers: workers of the local cluster (default: the CPU count, at most one per task).
-        processes: the local cluster's workers are processes (True) or threads of this process.
+        processes: the local cluster's workers are processes (True) or threads of this process (False, the
+            default: measured faster for small trees on a 2-core machine, docs/forest.md).
         synchronous: run every task in this process, one after the other (tests, debugging; no Dask).
         retries: tries after the first for a task that raises.
         progress: called as ``progress(trees_done, tree_count)`` as layers finish (skipped ones first).
@@ -550,7 +597,8 @@ def bake_forest(scene: Scene, output: str | os.PathLike, *, scheduler: str | Non
         raise ValueError(f"retries must be >= 0, got {retries}")
     folder = trees_folder(out)
     folder.mkdir(exist_ok=True)
-    trees, lods, tasks, layer_of = plan_tasks(scene, out, trees=trees, hook=hook)
+    # absolute layer paths: a worker of another process (or machine, on a shared file system) may run elsewhere
+    trees, lods, tasks, layer_of = plan_tasks(scene, out.resolve(), trees=trees, hook=hook)
     seconds = {"plan": time.perf_counter() - t_start}
     result = ForestResult(output=None, folder=folder, trees=trees, lods=lods, tasks=tasks)
     todo = []
