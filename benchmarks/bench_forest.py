@@ -167,11 +167,11 @@ def main(argv=None) -> int:
     trees = place_trees(scene)
     t_place = time.perf_counter() - t0
     t0 = time.perf_counter()
-    trees, lods, tasks, layer_of = plan_tasks(scene, out, trees=trees)
+    trees, lods, tasks, layer_of = plan_tasks(scene, out, trees=trees, reuse_plan=False)
     t_plan = time.perf_counter() - t0
     (sp,) = _TRIALS_MEMO.values() if len(_TRIALS_MEMO) == 1 else (list(_TRIALS_MEMO.values())[-1],)
     t0 = time.perf_counter()
-    plan_tasks(scene, out, trees=trees)  # again: the species trials are memoised, this is the per-tree part
+    plan_tasks(scene, out, trees=trees, reuse_plan=False)  # again: the species trials are memoised, this is the per-tree part
     t_plan_again = time.perf_counter() - t0
     print(f"placement: {t_place:.2f} s; plan (species trials + per-tree classes): {t_plan:.1f} s; the per-tree part "
           f"alone (trials memoised): {t_plan_again:.2f} s = {1e3 * t_plan_again / len(trees):.2f} ms per tree")
