@@ -307,10 +307,7 @@ def render_preview(
     if target.suffix.lower() != ".png":
         raise ValueError(f"preview path must end in .png, got {str(target)!r} (use render_gif for .gif)")
 
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
+    from treesway.raster import Canvas, viridis  # numba and Pillow, no matplotlib (it took a second to draw)
 
     tree = motion.node_tree
     rest = tree.node_position
@@ -364,30 +361,29 @@ def render_preview(
     strip_in = panel_h * x_range / y_range
     fig_w = left + strip_in + mid + top_side / 0.86 + right
     fig_h = top_m + max(panel_h, top_side / 0.86) + bottom_m
-    fig = Figure(figsize=(fig_w, fig_h), dpi=dpi)
+    canvas = Canvas(fig_w, fig_h, dpi)
     strip_bottom = bottom_m + 0.5 * (max(panel_h, top_side / 0.86) - panel_h)  # centred beside the top view
-    ax = fig.add_axes([left / fig_w, strip_bottom / fig_h, strip_in / fig_w, panel_h / fig_h])
-    ax_top = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m + 0.02 * panel_h) / fig_h,
-                           top_side / fig_w, top_side / fig_h])
-    cbar_ax = fig.add_axes([(left + strip_in + mid) / fig_w, (bottom_m - 0.38) / fig_h,
-                            top_side / fig_w, 0.1 / fig_h])
+    ground_y = 0.0
+    ax = canvas.axes((left / fig_w, strip_bottom / fig_h, strip_in / fig_w, panel_h / fig_h),
+                     (h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap), (y_lo, y_hi), equal=True)
+    cx, cy = xy[:, 0].mean(), xy[:, 1].mean()
+    half = 0.65 * span
+    ax_top = canvas.axes(((left + strip_in + mid) / fig_w, (bottom_m + 0.02 * panel_h) / fig_h, top_side / fig_w,
+                          top_side / fig_h), (cx - half, cx + half), (cy - half, cy + half), equal=True)
+    cbar_box = ((left + strip_in + mid) / fig_w, (bottom_m - 0.38) / fig_h, top_side / fig_w, 0.1 / fig_h)
 
     shown_tips = tips  # tips whose trails the side views draw (evenly chosen, as the top view's)
     if shown_tips.size > _MAX_TIP_PATHS:
         shown_tips = np.unique(tips[np.linspace(0, tips.size - 1, _MAX_TIP_PATHS).astype(int)])
 
-    # --- side views, time running left to right
-    ground_y = 0.0
-    ax.set_xlim(h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap)
-    ax.set_ylim(y_lo, y_hi)
-    ax.set_aspect("equal", adjustable="box")
-    ax.axis("off")
+    # --- side views, time running left to right (drawn in matplotlib's z-order: ghost, wood, leaves,
+    # trails, the ground's white cover, the ground, the labels)
     ghost_segs, ghost_r = _segments(tree, rest_pts, side)
-    pt_per_m = _pt_per_m(ax)
+    pt_per_m = ax.pt_per_unit
     ghost_w = np.maximum(2.0 * ghost_r * pt_per_m, _MIN_LINE_WIDTH)
     trail_len = max(1, int(round(_TRAIL_SECONDS * motion.frame_rate)))
     trail_tips = shown_tips[:: max(1, shown_tips.size // _MAX_TRAILS)] if shown_tips.size else shown_tips
-    ghost_all, wood_all, wood_w, trail_all = [], [], [], []  # every moment's lines, drawn together below
+    ghost_all, wood_all, wood_w, trail_all, leaf_all, leaf_d = [], [], [], [], [], []
     for i, (f, pts) in enumerate(zip(frames, moment_pts)):
         dx = i * pitch
         g = ghost_segs.copy()
@@ -409,41 +405,38 @@ def render_preview(
         if leaf_xy.shape[0]:
             # a crown of tens of thousands of leaves: every k-th leaf, k times the area (the same cover)
             k = max(1, int(np.ceil(leaf_xy.shape[0] / _MAX_LEAF_MARKS)))
-            ax.scatter(leaf_xy[::k, 0] + dx, leaf_xy[::k, 1], s=np.maximum(leaf_size[::k] * pt_per_m, 1.2) ** 2 * k,
-                       c=_LEAF, alpha=0.6, linewidths=0, zorder=2.5)
-        ax.text(
-            dx + 0.5 * (h_lo + h_hi), z_lo - 0.05 * height, f"t = {motion.frame_time[f]:.2f} s",
-            ha="center", va="top", fontsize=10, color="#333333", zorder=5,
-        )
-    _compound_lines(ax, np.concatenate(ghost_all), np.tile(ghost_w, len(ghost_all)), _GHOST, zorder=1)
-    _compound_lines(ax, np.concatenate(wood_all), np.concatenate(wood_w), _WOOD, zorder=2)
+            leaf_all.append(leaf_xy[::k] + np.array([dx, 0.0]))
+            leaf_d.append(np.maximum(leaf_size[::k] * pt_per_m, 1.2) * np.sqrt(k))
+        ax.text(dx + 0.5 * (h_lo + h_hi), z_lo - 0.05 * height, f"t = {motion.frame_time[f]:.2f} s",
+                ha="center", va="top", size_pt=10, color="#333333")
+    ax.lines(np.concatenate(ghost_all), np.tile(ghost_w, len(ghost_all)), _GHOST)
+    ax.lines(np.concatenate(wood_all), np.concatenate(wood_w), _WOOD)
+    if leaf_all:
+        ax.discs(np.concatenate(leaf_all), np.concatenate(leaf_d), _LEAF, alpha=0.6)
     if trail_all:
-        tr = np.concatenate(trail_all)
-        _compound_lines(ax, tr, np.full(tr.shape[0], 0.8), _TRAIL, zorder=2.7, alpha=0.75, classes=1)
+        ax.lines(np.concatenate(trail_all), 0.8, _TRAIL, alpha=0.75, chain=True)
     # The ground hides the round cap of the trunk's base.
-    ax.fill_between([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], ground_y, y_lo - 10.0 * height,
-                    color="white", zorder=3, lw=0)
-    ax.plot([h_lo - 0.5 * gap, h_lo + strip_w + 0.5 * gap], [ground_y, ground_y], color=_GROUND, lw=2.0, zorder=4)
-    ax.annotate("", xy=(h_lo + strip_w, z_hi + 0.03 * height), xytext=(h_lo, z_hi + 0.03 * height),
-                arrowprops=dict(arrowstyle="->", color="#888888", lw=1.0))
-    ax.text(h_lo + 0.5 * strip_w, z_hi + 0.045 * height, "time", ha="center", va="bottom", fontsize=9, color="#888888")
+    c0, r0, c1, r1 = ax.clip()
+    ground_row = float(ax.to_px(np.array([0.0, ground_y]))[1])
+    canvas.rect(c0, ground_row, c1, r1, "#ffffff")
+    ax.lines(np.array([[[h_lo - 0.5 * gap, ground_y], [h_lo + strip_w + 0.5 * gap, ground_y]]]), 2.0, _GROUND)
+    # the time arrow (an open head 4 pt long, 2 pt each side; the ends 2 pt short, as annotate's)
+    a0, a1 = ax.to_px(np.array([[h_lo, z_hi + 0.03 * height], [h_lo + strip_w, z_hi + 0.03 * height]]))
+    two_pt = float(canvas.px(2.0))
+    a0, a1 = a0 + [two_pt, 0.0], a1 - [two_pt, 0.0]
+    head = a1 - [2.0 * two_pt, 0.0]
+    arrow = np.array([[a0, a1], [head + [0.0, two_pt], a1], [head - [0.0, two_pt], a1]])
+    canvas.lines(arrow, 1.0, "#888888")
+    ax.text(h_lo + 0.5 * strip_w, z_hi + 0.045 * height, "time", ha="center", va="bottom", size_pt=9,
+            color="#888888")
 
     # --- top view: rest tree from above, tip paths coloured by time
-    cx, cy = xy[:, 0].mean(), xy[:, 1].mean()
-    half = 0.65 * span
-    ax_top.set_xlim(cx - half, cx + half)
-    ax_top.set_ylim(cy - half, cy + half)
-    ax_top.set_aspect("equal", adjustable="box")
-    ax_top.set_xticks([])
-    ax_top.set_yticks([])
-    for s in ax_top.spines.values():
-        s.set_color("#bbbbbb")
+    c0, r0, c1, r1 = ax_top.clip()
+    spine = _frame(c0, r0, c1, r1)
     top_segs, top_r = _segments(tree, rest_pts, top)
-    _compound_lines(ax_top, top_segs, _line_widths(ax_top, top_r), _GHOST, zorder=1)
-    import matplotlib.cm as cm
-    from matplotlib.colors import Normalize
-
-    norm = Normalize(vmin=float(motion.frame_time[0]), vmax=float(max(motion.frame_time[-1], motion.frame_time[0] + 1e-9)))
+    ax_top.lines(top_segs, np.maximum(2.0 * top_r * ax_top.pt_per_unit, _MIN_LINE_WIDTH), _GHOST)
+    t_lo = float(motion.frame_time[0])
+    t_hi = float(max(motion.frame_time[-1], motion.frame_time[0] + 1e-9))
     shown = tips
     if shown.size > _MAX_TIP_PATHS:
         shown = np.unique(tips[np.linspace(0, tips.size - 1, _MAX_TIP_PATHS).astype(int)])
@@ -453,42 +446,69 @@ def render_preview(
         b = path_xy[1:].transpose(1, 0, 2).reshape(-1, 2)
         t_mid = np.tile(0.5 * (motion.frame_time[:-1] + motion.frame_time[1:]), shown.size)
         segs_t = np.stack([a, b], axis=1)
-        bins = 16  # the paths coloured by time in 16 steps, each step one compound path
-        step = np.clip(((t_mid - norm.vmin) / max(norm.vmax - norm.vmin, 1e-12) * bins).astype(int), 0, bins - 1)
+        bins = 16  # the paths coloured by time in 16 steps
+        step = np.clip(((t_mid - t_lo) / max(t_hi - t_lo, 1e-12) * bins).astype(int), 0, bins - 1)
         for c in range(bins):
             pick = step == c
             if np.any(pick):
-                _compound_lines(ax_top, segs_t[pick], np.ones(int(pick.sum())), cm.viridis((c + 0.5) / bins),
-                                zorder=3, classes=1)
-        paths = cm.ScalarMappable(norm=norm, cmap=cm.viridis)
-        cbar = fig.colorbar(paths, cax=cbar_ax, orientation="horizontal")
-        cbar.set_label("time [s]", fontsize=8)
-        cbar.ax.tick_params(labelsize=7)
-    else:
-        cbar_ax.set_visible(False)
-    ax_top.plot(rest[shown, 0], rest[shown, 1], ".", color="#444444", ms=1.5, zorder=4)
+                ax_top.lines(segs_t[pick], 1.0, viridis((c + 0.5) / bins), chain=True)
+        _colour_bar(canvas, cbar_box, t_lo, t_hi)
+    canvas.lines(spine, 0.8, "#bbbbbb")
+    # '.' markers of 1.5 pt: a 0.75 pt disc with a 1 pt edge of the same colour
+    ax_top.discs(rest[shown, :2], 1.75, "#444444")
     label = "tip paths, from above" + (f"\n(sway ×{scale:g})" if scale != 1 else "")
     if shown.size < tips.size:
         label += f"\n{shown.size} of {tips.size} tips"
-    ax_top.set_title(label, fontsize=9, color="#333333")
+    canvas.text(0.5 * (c0 + c1), r0 - float(canvas.px(6.0)), label, size_pt=9, color="#333333", ha="center",
+                va="baseline")
     # Scale bar of 1 m (or a tenth of the span for small trees).
     bar = 10 ** np.floor(np.log10(span / 2))
     bx, by = cx - 0.9 * half, cy - 0.9 * half
-    ax_top.plot([bx, bx + bar], [by, by], color="#333333", lw=1.5)
-    ax_top.text(bx + 0.5 * bar, by + 0.02 * half, f"{bar:g} m", ha="center", va="bottom", fontsize=7)
+    bar_px = ax_top.to_px(np.array([[bx, by], [bx + bar, by]]))
+    bar_px[:, 1] = np.floor(bar_px[0, 1]) + 0.5  # on a pixel row, as matplotlib snaps a level line
+    canvas.lines(bar_px[None], 1.5, "#333333")
+    ax_top.text(bx + 0.5 * bar, by + 0.02 * half, f"{bar:g} m", ha="center", va="bottom", size_pt=7, color="#000000")
 
     title = _figure_title(motion, max_tip)
     if exaggerate != 1:
         title += f"  ·  side views: sway ×{exaggerate:g}"
     if tree.skeleton.point_radius.max() > _radius_cap(tree):
         title += f"  ·  widths drawn at most {2 * _radius_cap(tree):.2g} m"
-    fig.text(left / fig_w, 1.0 - 0.12 / fig_h, title, ha="left", va="top", fontsize=10, color="#222222")
-
+    canvas.text(left * dpi, 0.12 * dpi, title, ha="left", va="top", size_pt=10, color="#222222")
 
     with atomic_output(target) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi, facecolor="white")
+        canvas.save_png(tmp)
     return PreviewReport(path=target, moment_time=times, max_tip_displacement=max_tip, tip_scale=scale,
                          exaggeration=float(exaggerate))
+
+
+def _frame(c0: int, r0: int, c1: int, r1: int) -> np.ndarray:
+    """The four sides of a pixel box as lines through the pixel centres of its edge (matplotlib snaps spines so)."""
+    a0, b0, a1, b1 = c0 + 0.5, r0 + 0.5, c1 - 0.5, r1 - 0.5
+    return np.array([[[a0, b0], [a1, b0]], [[a1, b0], [a1, b1]], [[a1, b1], [a0, b1]], [[a0, b1], [a0, b0]]])
+
+
+def _colour_bar(canvas, box, t_lo: float, t_hi: float) -> None:
+    """A horizontal viridis bar from ``t_lo`` to ``t_hi`` [s] in ``box`` (figure fractions), ticked below, labelled."""
+    from treesway.raster import nice_ticks, tick_labels, viridis
+
+    cax = canvas.axes(box, (t_lo, t_hi), (0.0, 1.0))
+    c0, r0, c1, r1 = cax.clip()
+    if c1 <= c0 or r1 <= r0:
+        return
+    centre = (np.arange(c0, c1) + 0.5 - cax.x0) / max(cax.w, 1e-9)
+    canvas.image(c0, r0, np.broadcast_to(viridis(centre)[None], (r1 - r0, c1 - c0, 3)))
+    canvas.lines(_frame(c0, r0, c1, r1), 0.8, "#000000")
+    length_pt = cax.w * 72.0 / canvas.dpi
+    ticks = nice_ticks(t_lo, t_hi, int(np.clip(np.floor(length_pt / (7 * 3)), 1, 9)))
+    tick = float(canvas.px(3.5))
+    cols = cax.to_px(np.stack([ticks, np.zeros_like(ticks)], axis=1))[:, 0]
+    snapped = np.floor(cols) + 0.5  # thin upright lines on pixel centres, as matplotlib snaps them
+    canvas.lines(np.array([[[x, r1], [x, r1 + tick]] for x in snapped]).reshape(-1, 2, 2), 0.8, "#000000")
+    for x, text in zip(cols, tick_labels(ticks)):
+        canvas.text(float(x), r1 + tick + float(canvas.px(3.5)), text, size_pt=7, ha="center", va="top")
+    label_row = r1 + tick + float(canvas.px(3.5)) + canvas.text_height(7) + float(canvas.px(4.0))
+    canvas.text(0.5 * (c0 + c1), label_row, "time [s]", size_pt=8, ha="center", va="top")
 
 
 def render_gif(
