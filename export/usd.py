@@ -966,7 +966,20 @@ def _read_leaf_records(prim, turn: bool, back: np.ndarray) -> dict:
 
 
 def _skinned_box(tree, frames, delta, point, joint_index, joint_weight, pad=None) -> np.ndarray:
-    """Bounding box of skinned points (each grown by ``pad`` [m]) at every frame, shape (F, 2, 3)."""
+    """Bounding box of skinned points (each grown by ``pad`` [m]) at every frame, shape (F, 2, 3).
+
+    The compiled kernel (``export.skin_kernels``, the same arithmetic without posing every point) when
+    the input is finite; the numpy skinning otherwise (its min/max carry a NaN through).
+    """
+    if np.all(np.isfinite(frames)) and np.all(np.isfinite(delta)):
+        from export.skin_kernels import skinned_box
+
+        return skinned_box(point, joint_index, joint_weight, tree.node_position, frames, delta, pad)
+    return _skinned_box_numpy(tree, frames, delta, point, joint_index, joint_weight, pad)
+
+
+def _skinned_box_numpy(tree, frames, delta, point, joint_index, joint_weight, pad=None) -> np.ndarray:
+    """:func:`_skinned_box` by posing the points with ``export.skinning.skin_points`` (the reference)."""
     out = np.empty((frames.shape[0], 2, 3))
     grow = 0.0 if pad is None else pad[:, None]
     for c in range(0, frames.shape[0], _FRAME_CHUNK):  # chunks of frames bound the memory
