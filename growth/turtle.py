@@ -216,7 +216,7 @@ KERNEL_MIN_MODULES = 64
 
 
 def _interpret_kernel(word: list, settings: TurtleSettings) -> TreeSkeleton | None:
-    """The compiled turtle, or None where it does not apply (polygons, odd modules, no numba)."""
+    """The compiled turtle, or None where it does not apply (odd modules, no numba)."""
     try:
         from growth import turtle_kernel
     except ImportError:  # pragma: no cover - numba is a base dependency
@@ -226,13 +226,11 @@ def _interpret_kernel(word: list, settings: TurtleSettings) -> TreeSkeleton | No
         points, leaves = turtle_kernel.run(word, settings, frame)
     except (TypeError, ValueError, IndexError):
         return None  # not (symbol, params) pairs of numbers: the Python turtle names the module
-    if points == "polygons":
-        return None
     if points is None:
         code, index = leaves
         if code == -1:
             raise TurtleError(index, "[", f"{index} '[' never closed by ']'")
-        text = "]" if code == 4 else _module_text(word[index])
+        text = "]" if code == 4 else "}" if code == 9 else _module_text(word[index])
         raise TurtleError(index, text, turtle_kernel.REASONS[code])
     pos = points["position"]
     _check_finite(pos[:, 0], pos[:, 1], pos[:, 2], points["word"], word)
@@ -241,7 +239,7 @@ def _interpret_kernel(word: list, settings: TurtleSettings) -> TreeSkeleton | No
         raise TurtleError(-1, "", f"the pipe model gives radii beyond the largest float (tip radius "
                                   f"{settings.tip_radius:g} m, exponent {settings.pipe_exponent:g})")
     length = leaves["length"]
-    area = 0.5 * leaf_fill(settings.leaf_shape) * length * length
+    area = leaves["area"] if "area" in leaves else 0.5 * leaf_fill(settings.leaf_shape) * length * length
     return TreeSkeleton(
         point_position=pos,
         point_parent=points["parent"],

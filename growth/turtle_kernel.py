@@ -1,7 +1,11 @@
 """The compiled turtle (numba): the word as symbol codes and a flat parameter array, one pass.
 
-``growth.turtle.interpret`` uses this for words without polygons (``{ }``); the per-module Python
-turtle (``growth.turtle._interpret_python``) is the reference it is tested against. The word is
+``growth.turtle.interpret`` uses this for every word it can draw; the per-module Python turtle
+(``growth.turtle._interpret_python``) is the reference it is tested against. Polygons (``{ . G }``,
+the species' leaf clusters) are walked here too: the kernel records each polygon's vertices and
+keeps a leaf slot where its ``}`` stands, and :func:`run` turns the outlines into leaves with the
+Python turtle's own ``_polygon_leaf`` (so the leaves come out in the same order, with the same
+numbers). The word is
 walked in chunks with the whole turtle state kept in arrays between calls, so Ctrl-C is handled
 between chunks. This module imports numba; growth.turtle imports it only when a word is drawn.
 """
@@ -18,8 +22,7 @@ from numba import njit
 __all__ = ["CODES", "encode", "run"]
 
 CODES = {"F": 1, "f": 2, "+": 3, "-": 4, "&": 5, "^": 6, "\\": 7, "/": 8, "|": 9, "$": 10, "@v": 10, "[": 11,
-         "]": 12, "!": 13, "'": 14, "~": 15, "@Ts": 16, "@Tp": 17, "{": 18, "}": 18}
-_POLYGON = 18  # the kernel does not draw polygons: such words go to the Python turtle
+         "]": 12, "!": 13, "'": 14, "~": 15, "@Ts": 16, "@Tp": 17, "{": 18, "}": 19, "G": 20, ".": 21}
 _SYMBOL = itemgetter(0)
 _PARAMS = itemgetter(1)
 CHUNK = 1 << 20
@@ -33,6 +36,7 @@ REASONS = {
     6: "@Ts(e) needs one elasticity e >= 0",
     7: "@Tp(x,y,z) needs three finite numbers",
     8: "a leaf must be longer than 0 and at most 1e6 m",
+    9: "'}' without a matching '{'",
 }
 
 
@@ -84,7 +88,10 @@ def set_tropism(f, e, tx, ty, tz):
 
 @njit(cache=True)
 def walk(codes, offsets, flat, start, stop, f, st, fstack, istack, settings, up_y,
-         pos, parent, pwidth, pcolor, pbranch, porder, pword, lpoint, lpos, lnrm, lax, llen):
+         pos, parent, pwidth, pcolor, pbranch, porder, pword, lpoint, lpos, lnrm, lax, llen,
+         lpoly, pstack, vpoly, vkind, vpos):
+    # polygons: st[8] open polygons (pstack: id, attach point), st[9] polygons begun, st[10] vertices
+    # recorded (vpoly: polygon id, vkind: 0 a move vertex, 1 a '.' vertex, vpos: where)
     step, ca0, sa0, width_inc, color_inc, leaf_size, per_step, leaf_factor = (
         settings[0], settings[1], settings[2], settings[3], settings[4], settings[5], settings[6], settings[7])
     deg = math.pi / 180.0
@@ -99,6 +106,16 @@ def walk(codes, offsets, flat, start, stop, f, st, fstack, istack, settings, up_
             ln = flat[o] if np_ > 0 else step
             if not (-inf < ln < inf):
                 return 1, i
+            if st[8] > 0:  # inside a polygon: move, and the point is a vertex of its outline
+                f[0] += f[3] * ln
+                f[1] += f[4] * ln
+                f[2] += f[5] * ln
+                v = st[10]
+                vpoly[v] = pstack[st[8] - 1, 0]
+                vkind[v] = 0
+                vpos[v, 0], vpos[v, 1], vpos[v, 2] = f[0], f[1], f[2]
+                st[10] = v + 1
+                continue
             if ln == 0.0:
                 continue
             if f[19] != 0.0 and per_step != 0.0:
@@ -238,7 +255,48 @@ def walk(codes, offsets, flat, start, stop, f, st, fstack, istack, settings, up_
             lnrm[k, 0], lnrm[k, 1], lnrm[k, 2] = f[9], f[10], f[11]
             lax[k, 0], lax[k, 1], lax[k, 2] = f[3], f[4], f[5]
             llen[k] = s_len
+            lpoly[k] = -1
             st[7] = k + 1
+        elif code == 18:  # '{': a polygon begins where the turtle stands (its first move vertex)
+            t = st[8]
+            pstack[t, 0] = st[9]
+            pstack[t, 1] = st[0]
+            v = st[10]
+            vpoly[v] = st[9]
+            vkind[v] = 0
+            vpos[v, 0], vpos[v, 1], vpos[v, 2] = f[0], f[1], f[2]
+            st[10] = v + 1
+            st[8] = t + 1
+            st[9] += 1
+        elif code == 19:  # '}': the polygon's leaf slot (filled, or dropped, by run())
+            if st[8] == 0:
+                return 9, i
+            t = st[8] - 1
+            k = st[7]
+            lpoint[k] = pstack[t, 1]
+            lpoly[k] = pstack[t, 0]
+            llen[k] = 0.0
+            for j in range(3):
+                lpos[k, j] = 0.0
+                lnrm[k, j] = 0.0
+                lax[k, j] = 0.0
+            st[7] = k + 1
+            st[8] = t
+        elif code == 20:  # 'G': inside a polygon, move without drawing (outside: nothing)
+            if st[8] > 0:
+                ln = flat[o] if np_ > 0 else step
+                if not (-inf < ln < inf):
+                    return 1, i
+                f[0] += f[3] * ln
+                f[1] += f[4] * ln
+                f[2] += f[5] * ln
+        elif code == 21:  # '.': inside a polygon, a vertex of its outline
+            if st[8] > 0:
+                v = st[10]
+                vpoly[v] = pstack[st[8] - 1, 0]
+                vkind[v] = 1
+                vpos[v, 0], vpos[v, 1], vpos[v, 2] = f[0], f[1], f[2]
+                st[10] = v + 1
         elif code == 16:
             if np_ != 1 or not (flat[o] >= 0 and flat[o] < inf):
                 return 6, i
@@ -286,17 +344,20 @@ def radii(parent, drawn, pipe, a, tip):
 
 
 def run(word, settings, start_frame):
-    """Interpret ``word`` (no polygons) with the compiled turtle.
+    """Interpret ``word`` with the compiled turtle.
 
     Returns:
-        (point arrays dict, leaf arrays dict) or ``(None, (error code, word index))``.
+        (point arrays dict, leaf arrays dict) or ``(None, (error code, word index))``. The leaf
+        dict has ``area`` only where polygons made leaves (then per leaf; else the caller's
+        ``~`` formula holds for all).
     """
     codes, offsets, flat = encode(word)
-    if np.any(codes == _POLYGON):
-        return "polygons", None
     n = codes.shape[0]
-    n_points = int(np.count_nonzero((codes == 1) | (codes == 2))) + 1
-    n_leaves = int(np.count_nonzero(codes == 15))
+    n_moves = int(np.count_nonzero((codes == 1) | (codes == 2)))
+    n_points = n_moves + 1
+    n_open = int(np.count_nonzero(codes == 18))
+    n_leaves = int(np.count_nonzero(codes == 15)) + int(np.count_nonzero(codes == 19))
+    n_vertices = n_moves + n_open + int(np.count_nonzero(codes == 21)) if n_open else 0
     depth = int(np.count_nonzero(codes == 11)) + 1
     hx, hy, hz, lx, ly, lz = start_frame
     f = np.zeros(20)
@@ -305,7 +366,7 @@ def run(word, settings, start_frame):
     f[12] = float(settings.width)
     tx, ty, tz = (float(c) for c in settings.tropism)
     set_tropism(f, float(settings.elasticity), tx, ty, tz)
-    st = np.zeros(8, dtype=np.int64)
+    st = np.zeros(11, dtype=np.int64)
     st[3] = 1  # next branch id
     st[6] = 1  # the root is point 0
     fstack = np.empty((depth, 20))
@@ -332,10 +393,16 @@ def run(word, settings, start_frame):
     lnrm = np.empty((n_leaves, 3))
     lax = np.empty((n_leaves, 3))
     llen = np.empty(n_leaves)
+    lpoly = np.empty(n_leaves, dtype=np.int64)
+    pstack = np.empty((n_open, 2), dtype=np.int64)
+    vpoly = np.empty(n_vertices, dtype=np.int64)
+    vkind = np.empty(n_vertices, dtype=np.int8)
+    vpos = np.empty((n_vertices, 3))
     up_y = settings.up_axis == "y"
     for start in range(0, n, CHUNK):
         err, index = walk(codes, offsets, flat, start, min(n, start + CHUNK), f, st, fstack, istack, sett, up_y,
-                          pos, parent, pwidth, pcolor, pbranch, porder, pword, lpoint, lpos, lnrm, lax, llen)
+                          pos, parent, pwidth, pcolor, pbranch, porder, pword, lpoint, lpos, lnrm, lax, llen,
+                          lpoly, pstack, vpoly, vkind, vpos)
         if err:
             return None, (int(err), int(index))
     if st[5] != 0:
@@ -349,4 +416,45 @@ def run(word, settings, start_frame):
                              float(settings.pipe_exponent), float(settings.tip_radius))
     m = int(st[7])
     leaves = {"point": lpoint[:m], "position": lpos[:m], "normal": lnrm[:m], "axis": lax[:m], "length": llen[:m]}
+    if n_open:
+        leaves = _polygon_leaves(leaves, lpoly[:m], vpoly[: st[10]], vkind[: st[10]], vpos[: st[10]], settings)
     return points, leaves
+
+
+def _polygon_leaves(leaves: dict, lpoly: np.ndarray, vpoly: np.ndarray, vkind: np.ndarray, vpos: np.ndarray,
+                    settings) -> dict:
+    """Fill the polygons' leaf slots as the Python turtle does at each ``}`` (or drop a degenerate one)."""
+    from growth.leafshape import leaf_fill
+    from growth.turtle import _polygon_leaf
+
+    slots = np.flatnonzero(lpoly >= 0)
+    order = np.argsort(vpoly, kind="stable")  # each polygon's vertices, in the order they were recorded
+    starts = np.searchsorted(vpoly[order], np.arange(int(lpoly.max()) + 2 if slots.size else 1))
+    fill = leaf_fill(settings.leaf_shape)
+    area = 0.5 * fill * leaves["length"] * leaves["length"]
+    keep = np.ones(lpoly.shape[0], dtype=bool)
+    for k in slots:
+        pid = int(lpoly[k])
+        idx = order[starts[pid]:starts[pid + 1]]
+        kinds = vkind[idx]
+        dots = [tuple(v) for v in vpos[idx[kinds == 1]].tolist()]
+        moves = [tuple(v) for v in vpos[idx[kinds == 0]].tolist()]
+        leaf = _polygon_leaf(dots if len(dots) >= 3 else moves)
+        if leaf is None:
+            keep[k] = False
+            continue
+        area[k] = leaf[0]
+        leaves["normal"][k] = leaf[1]
+        leaves["position"][k] = leaf[2]
+        if leaf[3] is None:  # no petiole direction: any in-plane axis, ellipse proportions
+            nx, ny, nz = leaf[1]
+            ref = (0.0, 0.0, 1.0) if abs(nz) < 0.9 else (1.0, 0.0, 0.0)
+            ax = np.cross(leaf[1], np.cross(ref, leaf[1]))
+            leaves["axis"][k] = ax / np.linalg.norm(ax)
+            leaves["length"][k] = math.sqrt(2.0 * leaf[0] / fill)
+        else:
+            leaves["axis"][k] = leaf[3]
+            leaves["length"][k] = leaf[4]
+    out = {name: value[keep] for name, value in leaves.items()}
+    out["area"] = area[keep]
+    return out

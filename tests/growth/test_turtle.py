@@ -304,8 +304,6 @@ def test_kernel_equals_python_turtle_on_presets():
     for name in preset_names():
         ls = load_preset(name)
         word = derive(ls, steps=min(ls.derivation_length, 6), rng=1)
-        if any(m.symbol == "{" for m in word):  # polygons (species leaves) are drawn by the Python turtle
-            continue
         _both(word, ls.turtle)
         compared += 1
     assert compared >= 13  # every rule-file preset
@@ -382,10 +380,20 @@ def test_kernel_errors_match_the_python_turtle():
         assert errors[0] == errors[1]
 
 
-def test_polygons_go_through_the_python_turtle():
+def test_kernel_draws_polygons_as_the_python_turtle():
+    """Polygons (``{ . F G }``, the species' leaf clusters) in the kernel: the same leaves, in the same order."""
     import growth.turtle as turtle_mod
     from growth.lsystem import parse_word
+    from growth.species import expand, load_species, species_turtle
 
-    word = parse_word("F" * 70 + "{.+(90)F.+(90)F.}")
-    assert turtle_mod._interpret_kernel(word, TurtleSettings()) is None
-    assert interpret(word).leaf_count == 1
+    word = parse_word("F" * 70 + "{.+(90)F.+(90)F.}F[{G+(30)G.+(20)G.-(50)G.}]~{F+(90)F+(90)F}[{.{G.+(90)G.+(90)G.}.F.}]"
+                      "{G(0.5)~(0.2)G(0.5)}~{")
+    fast = _both(word, TurtleSettings())
+    slow = turtle_mod._interpret_python(word, TurtleSettings())
+    assert fast.leaf_count == slow.leaf_count == 8  # 5 outlines with an area, 3 blades; nothing for '{' alone
+    assert np.array_equal(fast.leaf_area, slow.leaf_area) and np.array_equal(fast.leaf_point, slow.leaf_point)
+    sp = load_species("lombardy_poplar")  # the default bake's tree: 1 344 leaf clusters '{ G ~ }'
+    exp = expand(sp.params, rng=sp.seed, levels=2)
+    _both(exp.word, species_turtle(exp))
+    with pytest.raises(turtle_mod.TurtleError, match="without a matching"):
+        interpret(parse_word("F" * 70 + "}"))
