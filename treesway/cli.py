@@ -686,8 +686,36 @@ def _command_of(args: list[str]) -> str | None:
     return None
 
 
+# Thread counts of the BLAS / OpenMP libraries numpy and scipy load (read once, when they load).
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas() -> bool:
+    """Have the BLAS run on one thread in this process unless the user chose (``BLAS_THREAD_VARIABLES``).
+
+    A tree's dense algebra is small (hundreds to a few thousand unknowns: the modal eigen-solve, the
+    inverse statics), where BLAS threads gain little and on a busy machine cost a great deal: OpenBLAS's
+    waiting threads made a 606 x 606 generalised ``eigh`` (the default bake's) 7.6 s on two threads
+    against 0.35 s on one, under a load of 11 on this 2-core machine. One thread also makes a bake's bytes
+    independent of the machine's core count (the BLAS's sums are split by thread). Only possible before
+    numpy is imported (the command line's case); returns whether it was set.
+    """
+    import os
+
+    if "numpy" in sys.modules:
+        return False
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``treesway`` command; returns the exit status (0 ok, 1 run failed, 2 usage, 130 interrupted)."""
+    """Run the ``treesway`` command; returns the exit status (0 ok, 1 run failed, 2 usage, 130 interrupted).
+
+    The BLAS runs single-threaded unless ``OPENBLAS_NUM_THREADS`` (or ``OMP_NUM_THREADS``,
+    ``MKL_NUM_THREADS``) is set (:func:`single_threaded_blas`).
+    """
+    single_threaded_blas()
     args = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(args)
     parser = build_parser(command, all_commands=False)
