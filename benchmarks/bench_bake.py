@@ -49,8 +49,7 @@ _STAGES = [
     ("growth: turtle interpret", ["growth.turtle:interpret"]),
     ("growth: other (species, leaves)", ["growth.species:grow_preset"]),
     ("node placement", ["growth.nodes:place_nodes"]),
-    ("build_model: inverse statics", ["sway.model:_sag_free_solve", "sway.model.build:_sag_free_solve"]),
-    ("build_model: other", ["sway.model:build_model"]),
+        ("build_model (inverse statics, first frequency)", ["sway.model:build_model"]),
     ("integrator set-up: modal eigen-solve", ["sway.modal:IntegratorModal.__init__",
                                               "sway.integrators.modal:IntegratorModal.__init__"]),
     ("integrator set-up: other", ["sway.auto:IntegratorAuto.__init__",
@@ -73,6 +72,9 @@ _CHILD = r'''
 import importlib, json, sys, time
 t_start = time.perf_counter()
 imports, stages, out = json.loads(sys.argv[1]), json.loads(sys.argv[2]), sys.argv[3]
+import treesway.cli  # (no numpy) the command line's process settings, as `python -m treesway` makes them
+if hasattr(treesway.cli, "single_threaded_blas"):
+    treesway.cli.single_threaded_blas()
 for name in imports:
     try:
         importlib.import_module(name)
