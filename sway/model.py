@@ -787,6 +787,10 @@ def _build(node_tree: NodeTree, material: Material, reading: ModelReading, axial
     twist = _twist_topology(node_tree, material, pair_node) if torsion else {}
     g_vec = np.array([0.0, 0.0, -material.gravity]) if gravity else np.zeros(3)
     x0 = node_tree.node_position.copy()
+    # the link topology the rest directions are measured with is the same for every model built here
+    # (only x* and the scalars change): one helper model serves them all (it was one more per model,
+    # 15 more on the default bake's inverse statics)
+    direction_helper: list = []
 
     def make(x_star: np.ndarray, balance: np.ndarray, damping: np.ndarray, omega1: float, rd: ModelReading,
              omega1_unloaded: float = math.nan, stable: bool = True, signed: float = math.nan):
@@ -803,7 +807,9 @@ def _build(node_tree: NodeTree, material: Material, reading: ModelReading, axial
             first_frequency_loaded=signed,
             torsion=torsion, **twist,
         )
-        ra, rb = _rest_directions(SwayModel(**fields), x_star)
+        if not direction_helper:
+            direction_helper.append(SwayModel(**fields))
+        ra, rb = _rest_directions(direction_helper[0], x_star)
         fields.update(pair_rest_a=ra, pair_rest_b=rb)
         return SwayModel(**fields)
 
