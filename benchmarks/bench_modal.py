@@ -1,6 +1,6 @@
 """Modal against implicit on the 2 000-node broadleaf: a bake at the frame step, the modal set-up counted.
 
-Usage: python benchmarks/bench_modal.py [--duration 10] [--ref-dt 0.0041667] [--quick] [--profile]
+Usage: python benchmarks/bench_modal.py [--duration 10] [--ref-dt 0.0041667] [--ref-duration S] [--quick] [--profile]
 
 In one process, side by side (BLAS held to one thread, as the other benches):
 
@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds of the bake (default 10)")
     parser.add_argument("--ref-dt", type=float, default=1 / 240, help="step of the implicit reference [s] (default 1/240)")
+    parser.add_argument("--ref-duration", type=float, default=None,
+                        help="simulated seconds of the reference; the errors are measured over these first "
+                             "seconds of the runs (default: the whole bake)")
     parser.add_argument("--nodes", type=int, default=2000, help="node budget of the placement (default 2000)")
     parser.add_argument("--quick", action="store_true", help="a 2 s bake, reference at 1/96 s (a first look)")
     parser.add_argument("--profile", action="store_true", help="also print where the cold set-up's time goes")
@@ -124,17 +127,20 @@ def main(argv: list[str] | None = None) -> int:
 
     modal, modal_run = _run(model, wind, duration, integrator=warm)
     implicit, implicit_run = _run(model, wind, duration, integrator="implicit", dt=1 / FRAME_RATE)
-    ref, ref_run = _run(model, wind, duration, integrator="implicit", dt=ref_dt)
+    ref_duration = duration if args.ref_duration is None else min(args.ref_duration, duration)
+    ref, ref_run = _run(model, wind, ref_duration, integrator="implicit", dt=ref_dt)
     ref_disp = point_displacement(tree, ref.frame_position)
+    frames_ref = ref.frame_position.shape[0]
 
     def error(motion) -> float:
-        rms, _, amp = trajectory_error(point_displacement(tree, motion.frame_position), ref_disp)
+        rms, _, amp = trajectory_error(point_displacement(tree, motion.frame_position[:frames_ref]), ref_disp)
         return rms / amp
 
     _, _, amp = trajectory_error(ref_disp, ref_disp)
     err_modal, err_implicit = error(modal), error(implicit)
     frames = int(round(duration * FRAME_RATE))
-    print(f"reference: implicit dt {ref_dt:.4g} s, {ref_run:.1f} s wall; RMS sway of the skeleton points {100 * amp:.2f} cm")
+    print(f"reference: implicit dt {ref_dt:.4g} s over {ref_duration:g} s ({ref_run:.1f} s wall); errors over those "
+          f"{frames_ref} frames; RMS sway of the skeleton points {100 * amp:.2f} cm")
     print()
     print(f"{'run':<34} {'wall [s]':>9} {'per frame [ms]':>15} {'error':>8} {'vs implicit':>12}")
     rows = [

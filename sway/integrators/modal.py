@@ -23,6 +23,12 @@ node damping ``K_air`` is projected onto the modes (exactly diagonal when ``K_ai
 proportional to the node mass, else its diagonal is kept and the neglected off-diagonal part is
 reported in :attr:`IntegratorModal.damping_coupling`).
 
+Set-up: the eigen-solve is most of it (seconds at 2 000 nodes; :mod:`sway.integrators.modal_eigen`
+for large models), so :func:`node_model_modes` keeps its result in the user's cache folder
+(:mod:`sway.cache`), keyed by a hash of everything the modes depend on: a second integrator for
+the same model (the same tree baked again, another wind, a forest of one species) loads the
+modes instead. ``cache=False`` or ``TREESWAY_NO_CACHE=1`` switch that off.
+
 Speed: the drag is computed here with the model's own arithmetic (equal to ``model.drag_force`` to
 round-off; tangents once for both winds, no argument checks); still air (:class:`sway.wind.WindCalm`)
 takes one drag and one load projection; the turbulent wind at the rest positions is precomputed as
@@ -50,10 +56,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+import sway.integrators.modal_eigen as modal_eigen
+from sway.cache import cache_enabled, digest, load_arrays, store_arrays
+from sway.integrators.modal_eigen import EigenSystemPlain, EigenSystemTwist, sliced_eigenpairs
 from sway.integrators.oscillators import ModalOscillators
 from sway.forces import check_forces, total_force
 from sway.forces.drag import drag_parts as _drag_parts
@@ -66,6 +76,14 @@ __all__ = ["IntegratorModal", "NodeModes", "node_model_modes"]
 #: 1005 below 12 Hz), where one dense eigh beats the sliced Lanczos solve (integrator set-up 2.2 s
 #: against 6.7 s, single-threaded BLAS on the shared box).
 DENSE_DOF_LIMIT = 1800
+
+#: Version of what :func:`node_model_modes` computes; part of every cache key (bump it whenever the
+#: modes it returns for the same stiffness could change, so that older cache entries are missed).
+MODES_VERSION = 1
+
+#: From this many free degrees of freedom on :func:`node_model_modes` caches by default (below it
+#: the solve costs less than reading a file: a 100-node tree's dense solve takes milliseconds).
+CACHE_MIN_DOF = 600
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,22 +108,31 @@ class NodeModes:
         return int(self.frequency.shape[0])
 
 
-def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.ndarray, Any]:
+def _rest_stiffness(model: Any) -> tuple:
+    """The model's rest stiffness as it gives it: ``(K,)``, or ``(K_xx, K_xt, K_tt)`` with torsion."""
+    if getattr(model, "torsion", False):
+        return tuple(model.stiffness_blocks())
+    return (model.stiffness_matrix(),)
+
+
+def _free_system(model: Any, raw: tuple | None = None) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.ndarray, Any]:
     """Free DOF indices, stiffness over them, their masses (symmetry checked), and the twist blocks.
 
     With torsion (``model.torsion``) the stiffness is the position block ``K_xx`` and the last item
     ``(K_xt, K_tt)`` over the free DOFs: the modes are those of the condensation ``K_xx - K_xt
     K_tt^-1 K_tx`` (dense on a branched tree, so it is formed only for a dense solve); else None.
+    ``raw`` is :func:`_rest_stiffness` of the model when already computed.
     """
     n = int(model.node_count)
     twist = None
-    if getattr(model, "torsion", False):
-        k, k_xt, k_tt = model.stiffness_blocks()
+    raw = _rest_stiffness(model) if raw is None else raw
+    if len(raw) == 3:
+        k, k_xt, k_tt = raw
         k = scipy.sparse.csr_matrix(k)
         free_node = ~np.asarray(model.node_fixed, dtype=bool)
         twist = (scipy.sparse.csr_matrix(k_xt)[np.flatnonzero(np.repeat(free_node, 3))], scipy.sparse.csc_matrix(k_tt))
     else:
-        k = scipy.sparse.csr_matrix(model.stiffness_matrix())
+        k = scipy.sparse.csr_matrix(raw[0])
     if k.shape != (3 * n, 3 * n):
         raise ValueError(f"model.stiffness_matrix() must be (3N, 3N) = ({3 * n}, {3 * n}), got {k.shape}")
     free_node = ~np.asarray(model.node_fixed, dtype=bool)
@@ -128,7 +155,7 @@ def _free_system(model: Any) -> tuple[np.ndarray, scipy.sparse.csr_matrix, np.nd
 
 
 def node_model_modes(
-    model: Any, *, max_frequency: float | None = None, count: int | None = None
+    model: Any, *, max_frequency: float | None = None, count: int | None = None, cache: bool | None = None
 ) -> NodeModes:
     """Modes of ``K phi = omega^2 M phi`` for a node model's rest linearisation.
 
@@ -136,6 +163,14 @@ def node_model_modes(
         model: a :class:`sway.model.SwayModel` (balanced reading).
         max_frequency: [Hz]; return only modes at or below it.
         count: return at most this many (lowest) modes.
+        cache: reuse the modes from the user's cache folder (:mod:`sway.cache`) and store them
+            there: True always, False never, None (default) for models of at least
+            :data:`CACHE_MIN_DOF` free DOFs unless ``TREESWAY_NO_CACHE`` is set. The key is a
+            hash of everything the modes depend on (the rest stiffness as the model gives it, the
+            masses, the fixed nodes, the twist unknowns, ``max_frequency``, ``count``, the solve
+            used, :data:`MODES_VERSION`, numpy's and scipy's versions); a hit gives the very
+            arrays the solve gave. A stale or damaged entry is refused with a
+            :class:`sway.cache.CacheWarning` and recomputed.
 
     Returns:
         NodeModes, lowest first.
@@ -149,7 +184,72 @@ def node_model_modes(
         raise ValueError(f"max_frequency must be a positive frequency in Hz, got {max_frequency!r}")
     if count is not None and (isinstance(count, bool) or int(count) != count or count < 1):
         raise ValueError(f"count must be an integer >= 1, got {count!r}")
-    free, kf, mass, twist = _free_system(model)
+    raw = _rest_stiffness(model)
+    n = int(model.node_count)
+    fixed = np.asarray(model.node_fixed, dtype=bool)
+    ndof = 3 * int(np.count_nonzero(~fixed))
+    key = None
+    if cache_enabled(cache) and (cache is True or ndof >= CACHE_MIN_DOF):
+        key = _modes_key(model, raw, fixed, max_frequency, count, ndof <= DENSE_DOF_LIMIT)
+        hit = _load_modes(key, model, fixed, max_frequency, count)
+        if hit is not None:
+            return hit
+    modes = _solve_modes(model, raw, max_frequency, count)
+    if key is not None and modes.mode_count:
+        store_arrays("modes", key, {"frequency": modes.frequency, "omega": modes.omega,
+                                    "node_shape": modes.node_shape, "complete": np.array(modes.complete)})
+    return modes
+
+
+def _modes_key(model: Any, raw: tuple, fixed: np.ndarray, max_frequency: float | None, count: int | None,
+               dense: bool) -> str:
+    """The cache key of :func:`node_model_modes`: a hash of everything the modes depend on."""
+    twist_node = getattr(model, "twist_node", None) if len(raw) == 3 else None
+    return digest(
+        "sway.modal.node_model_modes", MODES_VERSION, np.__version__, scipy.__version__,
+        ("dense",) if dense else ("sliced", int(modal_eigen.SLICE_SIZE), float(modal_eigen.ARPACK_TOL)),
+        None if max_frequency is None else float(max_frequency), None if count is None else int(count),
+        tuple(scipy.sparse.csr_matrix(m) for m in raw),
+        np.asarray(model.node_mass, dtype=float), fixed,
+        None if twist_node is None else np.asarray(twist_node, dtype=np.int64),
+    )
+
+
+def _load_modes(key: str, model: Any, fixed: np.ndarray, max_frequency: float | None,
+                count: int | None) -> NodeModes | None:
+    """The cached modes of ``key``, checked against this model (shapes, order, normalisation), or None."""
+    n = int(model.node_count)
+    mass = np.asarray(model.node_mass, dtype=float)
+
+    def check(d: dict) -> str | None:
+        f, om, shape, complete = d["frequency"], d["omega"], d["node_shape"], d["complete"]
+        k = f.shape[0] if f.ndim == 1 else -1
+        if k < 1 or om.shape != (k,) or shape.shape != (k, n, 3) or complete.shape != () or complete.dtype != bool:
+            return f"its arrays do not fit a {n}-node model (frequency {f.shape}, node_shape {shape.shape})"
+        if (count is not None and k > count) or (max_frequency is not None and f[-1] > max_frequency * (1 + 1e-12)):
+            return "it holds more modes than asked for"
+        if np.any(np.diff(f) < 0) or np.any(om < 0) or not np.allclose(f, om / (2 * math.pi), rtol=1e-12, atol=0.0):
+            return "its frequencies are not ascending or disagree with omega"
+        if np.any(shape[:, fixed] != 0.0):
+            return "its shapes move fixed nodes"
+        # spot check: a few modes M-orthonormal (the whole Gram matrix costs k^2 N)
+        pick = np.unique(np.linspace(0, k - 1, min(k, 8)).astype(int))
+        few = shape[pick].reshape(pick.size, -1)
+        gram = (few * np.repeat(mass, 3)[None, :]) @ few.T
+        if not np.abs(gram - np.eye(pick.size)).max() <= 1e-6:
+            return "its shapes are not mass-normalised modes"
+        return None
+
+    d = load_arrays("modes", key, check)
+    if d is None:
+        return None
+    return NodeModes(frequency=d["frequency"], omega=d["omega"], node_shape=d["node_shape"],
+                     complete=bool(d["complete"]))
+
+
+def _solve_modes(model: Any, raw: tuple, max_frequency: float | None, count: int | None) -> NodeModes:
+    """:func:`node_model_modes` without the cache: the eigen-solve itself."""
+    free, kf, mass, twist = _free_system(model, raw)
     ndof = free.size
     inv_sqrt_m = 1.0 / np.sqrt(mass)
     # Standard symmetric form A = M^-1/2 K M^-1/2 (M is diagonal).
@@ -170,10 +270,10 @@ def node_model_modes(
                 f"or a mode count for the modal method"
             )
         if b is None:
-            system = _PlainSystem(a, free)
+            system = EigenSystemPlain(a, free)
         else:
-            system = _TwistSystem(a, b, twist[1], free, np.asarray(model.twist_node, dtype=np.int64))
-        w2, vec = _sliced_eigs(system, max_frequency, count)
+            system = EigenSystemTwist(a, b, twist[1], free, np.asarray(model.twist_node, dtype=np.int64))
+        w2, vec = sliced_eigenpairs(system, max_frequency, count)
         complete = w2.size == ndof
     if w2.size and w2[0] < -1e-9 * max(abs(w2).max(), 1.0):
         raise ValueError(
@@ -196,181 +296,6 @@ def node_model_modes(
     return NodeModes(
         frequency=freq[keep], omega=omega[keep], node_shape=shape.reshape(-1, n, 3), complete=complete
     )
-
-
-def _eigen_count(a: scipy.sparse.csc_matrix, order: np.ndarray, lam: float) -> int:
-    """Number of eigenvalues of the symmetric ``a`` below ``lam`` (Sylvester's law of inertia).
-
-    ``a - lam I`` is factored without pivoting in ``order`` (leaves first: a tree's matrix then
-    eliminates with no fill-in), so U's diagonal is the D of ``L D L^T``; its negative entries
-    count the eigenvalues below ``lam``.
-    """
-    shifted = (a - lam * scipy.sparse.identity(a.shape[0], format="csc"))[order][:, order].tocsc()
-    lu = scipy.sparse.linalg.splu(shifted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                  options={"SymmetricMode": True})
-    return int(np.count_nonzero(lu.U.diagonal() < 0))
-
-
-def _shift_invert(a: scipy.sparse.csc_matrix, order: np.ndarray, sigma: float) -> scipy.sparse.linalg.LinearOperator:
-    """``(a - sigma I)^-1`` factored in the tree's leaves-first order (almost no fill-in).
-
-    SuperLU's default column ordering does not see the tree; the natural leaves-first order
-    eliminates it with next to no fill, so each Lanczos solve is several times cheaper.
-    """
-    n = a.shape[0]
-    shifted = (a - sigma * scipy.sparse.identity(n, format="csc"))[order][:, order].tocsc()
-    lu = scipy.sparse.linalg.splu(shifted, permc_spec="NATURAL", options={"SymmetricMode": True})
-
-    def solve(b: np.ndarray) -> np.ndarray:
-        out = np.empty_like(b, dtype=float)
-        out[order] = lu.solve(np.asarray(b, dtype=float)[order])
-        return out
-
-    return scipy.sparse.linalg.LinearOperator((n, n), matvec=solve, dtype=float)
-
-
-class _PlainSystem:
-    """The standard form ``a`` for spectrum slicing: eigenvalue counts, shift-invert, the operator."""
-
-    def __init__(self, a: scipy.sparse.csc_matrix, free: np.ndarray) -> None:
-        self.a = a
-        self.op = a
-        self.shape = a.shape
-        # leaves-first elimination order: reverse node order, xyz of a node together
-        node = free // 3
-        self.order = np.lexsort((free % 3, -node))
-
-    def count(self, lam: float) -> int:
-        return _eigen_count(self.a, self.order, lam)
-
-    def opinv(self, sigma: float) -> scipy.sparse.linalg.LinearOperator:
-        return _shift_invert(self.a, self.order, sigma)
-
-
-class _TwistSystem:
-    """The twist-condensed standard form ``a_c = a - b K_tt^-1 b^T`` (``b = M^-1/2 K_xt``) without
-    forming it: the bordered matrix ``[[a - lam I, b], [b^T, K_tt]]`` (twist unknowns ordered with
-    their node, leaves first: no fill) has the inertia of ``K_tt`` (positive definite) plus that of
-    ``a_c - lam I``, so its negative pivots count the eigenvalues below ``lam``; its solve with a
-    zero twist part is the shift-invert ``(a_c - sigma I)^-1``."""
-
-    def __init__(self, a, b, k_tt, free: np.ndarray, twist_node: np.ndarray) -> None:
-        self.a, self.b, self.k_tt = a, b, k_tt
-        n = a.shape[0]
-        t = k_tt.shape[0]
-        self.shape = a.shape
-        self.size = n
-        major = np.concatenate([-(free // 3), -twist_node])
-        minor = np.concatenate([free % 3, np.full(t, 3)])
-        self.perm = np.lexsort((minor, major))
-        lu_tt = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(k_tt))
-
-        def matvec(v):
-            v = np.asarray(v, dtype=float).reshape(-1)
-            return a @ v - b @ lu_tt.solve(b.T @ v)
-
-        self.op = scipy.sparse.linalg.LinearOperator(a.shape, matvec=matvec, dtype=float)
-
-    def _bordered(self, lam: float) -> scipy.sparse.csc_matrix:
-        n = self.size
-        big = scipy.sparse.bmat([[self.a - lam * scipy.sparse.identity(n, format="csc"), self.b],
-                                 [self.b.T, self.k_tt]], format="csc")
-        return big[self.perm][:, self.perm].tocsc()
-
-    def count(self, lam: float) -> int:
-        lu = scipy.sparse.linalg.splu(self._bordered(lam), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                      options={"SymmetricMode": True})
-        return int(np.count_nonzero(lu.U.diagonal() < 0))
-
-    def opinv(self, sigma: float) -> scipy.sparse.linalg.LinearOperator:
-        lu = scipy.sparse.linalg.splu(self._bordered(sigma), permc_spec="NATURAL", options={"SymmetricMode": True})
-        n, perm = self.size, self.perm
-
-        def solve(x: np.ndarray) -> np.ndarray:
-            full = np.zeros(perm.size)
-            full[:n] = np.asarray(x, dtype=float).reshape(-1)
-            out = np.empty(perm.size)
-            out[perm] = lu.solve(full[perm])
-            return out[:n]
-
-        return scipy.sparse.linalg.LinearOperator((n, n), matvec=solve, dtype=float)
-
-
-def _sliced_eigs(
-    system: Any, max_frequency: float | None, count: int | None,
-    *, slice_size: int = 60,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The lowest eigenpairs of a large sparse symmetric ``a`` by spectrum slicing.
-
-    Eigenvalue counts (inertia) split ``[0, lambda_top]`` into slices of at most ``slice_size``
-    eigenvalues; each slice is solved by shift-invert Lanczos about its middle, which finds exactly
-    the slice's eigenvalues (they are the nearest to the shift). Much cheaper than one Krylov
-    space holding hundreds of vectors.
-    """
-    ndof = system.shape[0]
-    negative = system.count(0.0)
-    if negative:
-        raise ValueError(
-            f"the rest stiffness has {negative} negative eigenvalue(s): the rest state is unstable, "
-            f"no modal model exists"
-        )
-    if max_frequency is not None:
-        lam_top = (2 * math.pi * max_frequency) ** 2
-        total = system.count(lam_top)
-        if count is not None and count < total:
-            total = int(count)
-            lam_top = None
-    else:
-        total, lam_top = int(count), None
-    total = min(total, ndof - 2)
-    if total <= 0:
-        return np.zeros(0), np.zeros((ndof, 0))
-    if lam_top is None:
-        # find an upper bound holding `total` eigenvalues by doubling from a Lanczos estimate
-        w = scipy.sparse.linalg.eigsh(system.op, k=1, sigma=0.0, which="LM", OPinv=system.opinv(0.0),
-                                      return_eigenvectors=False)
-        lam_top = max(float(w[0]), 1e-6) * 4.0
-        while system.count(lam_top) < total:
-            lam_top *= 4.0
-    # slice boundaries by bisection on the count
-    edges = [0.0]
-    counts = [0]
-    goal_total = system.count(lam_top)
-    while counts[-1] < min(goal_total, total):
-        lo, hi = edges[-1], lam_top
-        c_hi = goal_total
-        if c_hi - counts[-1] <= slice_size:
-            edges.append(hi)
-            counts.append(c_hi)
-            break
-        target = counts[-1] + slice_size
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            c = system.count(mid)
-            if c > target:
-                hi, c_hi = mid, c
-            else:
-                lo = mid
-                if c >= target - slice_size // 3:
-                    break
-        edges.append(lo if lo > edges[-1] else hi)
-        counts.append(system.count(edges[-1]))
-    values, vectors = [], []
-    for lo, hi, c0, c1 in zip(edges[:-1], edges[1:], counts[:-1], counts[1:]):
-        k = c1 - c0
-        if k <= 0:
-            continue
-        sigma = 0.5 * (lo + hi)
-        w, v = scipy.sparse.linalg.eigsh(system.op, k=min(k, ndof - 2), sigma=sigma, which="LM",
-                                         OPinv=system.opinv(sigma))
-        inside = (w >= lo * (1 - 1e-12)) & (w < hi)
-        values.append(w[inside])
-        vectors.append(v[:, inside])
-    w2 = np.concatenate(values)
-    vec = np.concatenate(vectors, axis=1)
-    order_w = np.argsort(w2)
-    w2, vec = w2[order_w][:total], vec[:, order_w][:, :total]
-    return w2, vec
 
 
 class IntegratorModal:
@@ -399,6 +324,9 @@ class IntegratorModal:
             broadleaf: 1.3 % at 0.16 rad in the default wind, 0.15 % in a 5 m/s breeze); this
             removes that stretch, not the linearisation itself (which ``auto`` watches).
             Velocities stay the linear ones. False: the plain linear positions.
+        cache: take the modes from the user's cache folder when this model's were solved before,
+            and store them after a solve (see :func:`node_model_modes`: None lets the model's size
+            and ``TREESWAY_NO_CACHE`` decide; True / False force it).
 
     Attributes:
         modes: the kept :class:`NodeModes`.
@@ -428,6 +356,7 @@ class IntegratorModal:
         dt: float | None = None,
         forces: Any = None,
         keep_lengths: bool = True,
+        cache: bool | None = None,
     ) -> None:
         if frame_rate is not None and not (frame_rate > 0 and math.isfinite(frame_rate)):
             raise ValueError(f"frame_rate must be > 0 frames/s, got {frame_rate!r}")
@@ -449,7 +378,7 @@ class IntegratorModal:
             0.5 * frame_rate if frame_rate is not None else None
         )
         self.cutoff_frequency = cutoff
-        modes = node_model_modes(model, max_frequency=cutoff, count=mode_count)
+        modes = node_model_modes(model, max_frequency=cutoff, count=mode_count, cache=cache)
         self.candidate_count = modes.mode_count
         self.candidate_peak: np.ndarray | None = None
         self.dropped_peak: np.ndarray = np.zeros(0)
@@ -592,6 +521,12 @@ class IntegratorModal:
         self._ancestors = self._ancestors_dense = None
         self._levels = []
         fixed = np.asarray(model.node_fixed, dtype=bool)
+        self._fixed = np.ascontiguousarray(fixed)
+        self._rebuild = None
+        if n > 64:  # large trees: one compiled pass (the numpy data below stay as its reference)
+            from sway.integrators.modal_kernels import rebuild_lengths
+
+            self._rebuild = rebuild_lengths
         depth = np.zeros(n, dtype=np.int64)
         for k in range(1, n):
             depth[k] = depth[parent[k]] + 1
@@ -751,6 +686,9 @@ class IntegratorModal:
 
     def _keep_lengths_into(self, linear: np.ndarray, out: np.ndarray) -> None:
         """``out`` = the shape with the segment directions of ``linear`` and the grown lengths."""
+        if self._rebuild is not None:  # large trees: one compiled pass, parents first
+            self._rebuild(linear, self._parent, self._grown, self._fixed, out)
+            return
         d = linear[1:] - linear.take(self._parent, axis=0)
         d *= (self._grown / np.sqrt(np.einsum("ij,ij->i", d, d)))[:, None]
         if self._ancestors is not None:
@@ -853,12 +791,21 @@ class _NodeDrag:
         small = n <= 64
         self.scatter_dense = scatter.toarray().T.copy() if small else None  # (2 (N - 1), N)
         self.scatter = scatter
-        diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
-        diff[seg, seg + 1] = 1.0
-        diff[seg, parent] -= 1.0
-        self.diff = diff if small else None
+        self.diff = None
+        if small:  # dense (N - 1, N) only for small trees: 32 MB and 0.15 s of set-up at 2 000 nodes
+            diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
+            diff[seg, seg + 1] = 1.0
+            diff[seg, parent] -= 1.0
+            self.diff = diff
         self.rel = np.empty((2, n, 3))
         self.out = np.empty((2, n, 3))
+        # large trees: the two-wind drag (every step in wind) as one compiled pass
+        self.kernel = None
+        if not small:
+            from sway.integrators.modal_kernels import drag_two_winds
+
+            self.kernel = drag_two_winds
+            self.fixed_scale = np.ascontiguousarray(self.scale, dtype=np.float64)
 
     def __call__(self, x: np.ndarray, v: np.ndarray, w0: np.ndarray | None, w1: np.ndarray | None = None) -> np.ndarray:
         """Drag [N] at positions ``x`` and velocities ``v`` (N, 3) in wind ``w0`` (and ``w1``).
@@ -866,6 +813,9 @@ class _NodeDrag:
         Returns (N, 3) for one wind (``w0`` None means still air), (2, N, 3) for two; the result
         is a work buffer, valid until the next call.
         """
+        if w1 is not None and self.kernel is not None:
+            self.kernel(x, v, w0, w1, self.parent, self.half, self.iso, self.fixed_scale, self.out)
+            return self.out
         if w1 is None:
             rel = self.rel[:1]
             if w0 is None:
