@@ -185,7 +185,6 @@ def node_model_modes(
     if count is not None and (isinstance(count, bool) or int(count) != count or count < 1):
         raise ValueError(f"count must be an integer >= 1, got {count!r}")
     raw = _rest_stiffness(model)
-    n = int(model.node_count)
     fixed = np.asarray(model.node_fixed, dtype=bool)
     ndof = 3 * int(np.count_nonzero(~fixed))
     key = None
