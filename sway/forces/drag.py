@@ -205,16 +205,25 @@ class NodeDrag:
         # both ends of every segment: child end (node s + 1) first, then parent end
         self.ends = np.concatenate([seg + 1, parent])
         scatter = sp.csr_matrix((np.ones(2 * (n - 1)), (self.ends, np.arange(2 * (n - 1)))),
-                                          shape=(n, 2 * (n - 1)))
+                                shape=(n, 2 * (n - 1)))
         small = n <= 64
         self.scatter_dense = scatter.toarray().T.copy() if small else None  # (2 (N - 1), N)
         self.scatter = scatter
-        diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
-        diff[seg, seg + 1] = 1.0
-        diff[seg, parent] -= 1.0
-        self.diff = diff if small else None
+        self.diff = None
+        if small:  # dense (N - 1, N) only for small trees: 32 MB and 0.15 s of set-up at 2 000 nodes
+            diff = np.zeros((n - 1, n))  # link = x[child] - x[parent], exact as a product with +-1
+            diff[seg, seg + 1] = 1.0
+            diff[seg, parent] -= 1.0
+            self.diff = diff
         self.rel = np.empty((2, n, 3))
         self.out = np.empty((2, n, 3))
+        # large trees: the two-wind drag (every step in wind) as one compiled pass
+        self.kernel = None
+        if not small:
+            from sway.integrators.modal_kernels import drag_two_winds
+
+            self.kernel = drag_two_winds
+            self.fixed_scale = np.ascontiguousarray(self.scale, dtype=np.float64)
 
     def __call__(self, x: np.ndarray, v: np.ndarray, w0: np.ndarray | None, w1: np.ndarray | None = None) -> np.ndarray:
         """Drag [N] at positions ``x`` and velocities ``v`` (N, 3) in wind ``w0`` (and ``w1``).
@@ -222,6 +231,9 @@ class NodeDrag:
         Returns (N, 3) for one wind (``w0`` None means still air), (2, N, 3) for two; the result
         is a work buffer, valid until the next call.
         """
+        if w1 is not None and self.kernel is not None:
+            self.kernel(x, v, w0, w1, self.parent, self.half, self.iso, self.fixed_scale, self.out)
+            return self.out
         if w1 is None:
             rel = self.rel[:1]
             if w0 is None:
