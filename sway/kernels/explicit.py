@@ -1,0 +1,211 @@
+"""The fused explicit step (symplectic Euler, velocity Verlet) as one compiled call over the model's arrays.
+
+:class:`ExplicitKernel` gathers a :class:`~sway.model.SwayModel`'s constant arrays into the flat
+form the loops of :mod:`sway.kernels._explicit_numba` take, and owns the work buffers (so each
+integrator that builds one has its own). One call computes the model's own force -- axial springs,
+the direction (bending) pairs of either reading, torsion at its energy-minimising twist (the
+tree-structured twist solve runs inside the call), gravity and the balance force, cross-flow drag
+and air damping -- adds the caller's extra node forces (:mod:`sway.forces`, contact) and updates
+velocities and positions, with the follow-the-leader length projection of an inextensible model.
+The wind is sampled by the caller (a Python object) and handed in as an (N, 3) array.
+
+The loops do the numpy model's arithmetic in the same order where it matters, and the tests check
+them against the per-node loop oracle (:mod:`sway.model_loop`) and the numpy step to 1e-12.
+numba is imported on first use (``compiled_available`` says whether it can be).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["ExplicitKernel", "compiled_available"]
+
+_MODULE = None
+
+
+def _compiled():
+    """The numba module (imported, and its functions compiled or loaded from cache, on first use)."""
+    global _MODULE
+    if _MODULE is None:
+        from sway.kernels import _explicit_numba
+
+        _MODULE = _explicit_numba
+    return _MODULE
+
+
+def compiled_available() -> bool:
+    """Whether numba can be imported (the kernels need it)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - numba is a base dependency
+        return False
+    return True
+
+
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _i64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+class ExplicitKernel:
+    """The compiled explicit step of one model, with its own work buffers.
+
+    Args:
+        model: the SwayModel (its arrays are read once here; the model is never written).
+    """
+
+    def __init__(self, model) -> None:
+        from sway.model import ModelReading, _drag_parts
+
+        self.model = model
+        tree = model.node_tree
+        n = int(model.node_count)
+        v = int(model.virtual_position.shape[0])
+        self.node_count = n
+        parent = _i64(tree.node_parent).copy()
+        parent[0] = 0  # never read for the root (loops start at 1); keeps the array index-safe
+        fixed = np.ascontiguousarray(model.node_fixed, dtype=np.bool_)
+        pair = _i64(model.pair_node)
+        # direction k -> m as sign * link row: +segment m (m a child of k), -segment k (m k's parent),
+        # -virtual link (m the clamp's virtual neighbour): the numpy model's +/- link table
+        parent_ext = np.concatenate([_i64(tree.node_parent), np.full(v, -2, np.int64)])
+
+        def direction(k, m):
+            virtual = m >= n
+            child = ~virtual & (parent_ext[np.minimum(m, n + v - 1)] == k) & (m > 0)
+            index = np.where(virtual, m, np.where(child, m, k))
+            sign = np.where(child, 1.0, -1.0)
+            return _i64(index), _f64(sign)
+
+        ia, sa = direction(pair[:, 1], pair[:, 0])
+        ib, sb = direction(pair[:, 1], pair[:, 2])
+        a0 = _f64(model.pair_rest_a)
+        c0 = _f64(model.pair_rest_b)
+        alpha = a0[:, 0] * c0[:, 0] + a0[:, 1] * c0[:, 1] + a0[:, 2] * c0[:, 2]
+        const = model.node_mass[:, None] * model.gravity[None, :] + model.node_balance_force
+        const[model.node_fixed] = 0.0
+        half, iso = _drag_parts(tree, model.material)
+        drag_half = np.zeros(n)
+        drag_half[1:] = half
+        mass = np.asarray(model.node_mass, dtype=np.float64)
+        axial = getattr(model.axial, "value", model.axial)
+        self.inextensible = str(axial).lower() == "inextensible"
+        # model arrays, in the order the kernels take them
+        self._topology = (parent, fixed, _f64(model.virtual_position).reshape(v, 3), _i64(model.virtual_node))
+        self._pairs = (pair, ia, sa, ib, sb, a0, c0, _f64(alpha), _f64(model.pair_stiffness[:, 0]),
+                       _f64(model.pair_stiffness[:, 1]), model.reading is ModelReading.LITERAL,
+                       _f64(model.segment_stiffness), _f64(model.segment_rest_length), _f64(const))
+        self._torsion = self._torsion_arrays(model, alpha)
+        self._velocity = (_f64(drag_half), _f64(iso), _f64(np.where(model.node_fixed, 0.0, 0.5 * model.material.air_density)),
+                          _f64(np.where(model.node_fixed, 0.0, model.node_damping)))
+        self._update = (_f64(np.where(model.node_fixed, 0.0, 1.0 / np.where(mass > 0, mass, 1.0))),
+                        _f64(~model.node_fixed), self.inextensible, _f64(tree.segment_length))
+        # work buffers (this kernel's own)
+        t = self._torsion[4].shape[0]
+        self._unit = np.zeros((n + v, 3))
+        self._length = np.ones(n + v)
+        self._tw_g = np.zeros((3, 1))
+        self._tw_work = np.zeros((3, max(t, 1)))
+        self._phi = np.zeros(t + 1)
+        self._speed2 = np.empty(n)
+        self._coef = np.empty(n)
+        self._force = np.empty((n, 3))
+        self._acc = np.empty((n, 3))
+        self._wind = np.empty((n, 3))
+        self._no_extra = np.zeros((1, 3))
+        self._f_int = np.empty((n, 3))
+
+    @staticmethod
+    def _torsion_arrays(model, alpha):
+        """The twist solve's constant part (see SwayModel._prepare_torsion), or empty arrays."""
+        p = int(model.pair_node.shape[0])
+        if not model.torsion:
+            z = np.zeros(0)
+            return (False, np.zeros(p, np.int64), np.zeros(p, np.int64), np.zeros(p), z, z, np.zeros(0, np.int64))
+        t = int(model.twist_node.shape[0])
+        tk = _i64(model.pair_twist[:, 0])
+        tb = _i64(model.pair_twist[:, 1])
+        tk_ext = np.where(tk < 0, t, tk).astype(np.int64)
+        tb_ext = np.where(tb < 0, t, tb).astype(np.int64)
+        kt = _f64(model.pair_twist_stiffness)
+        diag = (np.bincount(tb_ext, weights=kt, minlength=t + 1)
+                + np.bincount(tk_ext, weights=kt * alpha * alpha, minlength=t + 1))[:t]
+        off = np.zeros(t)
+        par = np.full(t, -1, dtype=np.int64)
+        has = tb >= 0
+        off[tb[has]] = (kt * alpha)[has]
+        par[tb[has]] = tk[has]
+        return (True, tk_ext, tb_ext, kt, _f64(diag), off, par)
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def _wind_array(self, wind_velocity) -> np.ndarray:
+        w = np.asarray(wind_velocity, dtype=np.float64)
+        if w.flags.c_contiguous and w.shape == (self.node_count, 3):
+            return w
+        np.copyto(self._wind, np.broadcast_to(w, (self.node_count, 3)))
+        return self._wind
+
+    def _extra(self, extra):
+        if extra is None:
+            return self._no_extra, False
+        return _f64(extra), True
+
+    def _internal_args(self):
+        return (*self._topology, *self._pairs, *self._torsion)
+
+    def _buffers(self):
+        return (self._unit, self._length, self._tw_g, self._tw_work, self._phi)
+
+    # -- the model's forces (for tests and callers that need them) -----------------------------
+
+    def internal_force(self, position: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Elastic + gravity + balance force [N], (N, 3), as :meth:`SwayModel.internal_force`."""
+        out = np.empty((self.node_count, 3)) if out is None else out
+        _compiled().internal_force(_f64(position), *self._internal_args(), *self._buffers(), out)
+        return out
+
+    def total_force(self, position: np.ndarray, velocity: np.ndarray, wind_velocity: np.ndarray,
+                    out: np.ndarray | None = None) -> np.ndarray:
+        """Internal force + drag + damping [N], (N, 3) (``internal_force + velocity_force``)."""
+        k = _compiled()
+        out = self.internal_force(position, out)
+        k.add_velocity_force(_f64(velocity), self._wind_array(wind_velocity), self._topology[0], self._unit,
+                             *self._velocity, self._speed2, self._coef, out)
+        return out
+
+    # -- steps ---------------------------------------------------------------------------------
+
+    def symplectic_euler(self, x0, v0, wind_velocity, extra, h: float, x_out, v_out) -> None:
+        """One symplectic Euler step from (x0, v0) into (x_out, v_out) (may alias the inputs).
+
+        Args:
+            x0, v0: positions [m], velocities [m/s], (N, 3) float64 C-contiguous.
+            wind_velocity: air velocity at each node [m/s], (N, 3) (sampled at (t, x0)).
+            extra: extra node forces at (t, x0, v0) [N], (N, 3), or None.
+            h: the step [s].
+        """
+        e, has = self._extra(extra)
+        _compiled().symplectic_euler_step(
+            x0, v0, self._wind_array(wind_velocity), e, has, float(h), *self._internal_args(), *self._velocity,
+            *self._update, *self._buffers(), self._speed2, self._coef, self._force, x_out, v_out)
+
+    def verlet_first_half(self, x0, v0, f_int0, wind_velocity, extra, h: float, x1, v_half, v_pred) -> None:
+        """Velocity Verlet's first half (see the integrator): x1, v_half, v_pred from (x0, v0) and
+        the internal force ``f_int0`` at x0; the wind and ``extra`` at (t0, x0, v0)."""
+        e, has = self._extra(extra)
+        parent, fixed, vpos, vnode = self._topology
+        _compiled().verlet_first_half(x0, v0, f_int0, self._wind_array(wind_velocity), e, has, float(h), parent,
+                                      fixed, vpos, vnode, *self._velocity, *self._update, self._unit, self._length,
+                                      self._speed2, self._coef, self._acc, x1, v_half, v_pred)
+
+    def verlet_second_half(self, x1, v_pred, v_half, wind_velocity, extra, h: float, f_int1, v_out) -> None:
+        """Velocity Verlet's second half: the internal force at x1 into ``f_int1`` and the new
+        velocity into ``v_out``; the wind and ``extra`` at (t1, x1, v_pred)."""
+        e, has = self._extra(extra)
+        _compiled().verlet_second_half(
+            x1, v_pred, v_half, self._wind_array(wind_velocity), e, has, float(h), *self._internal_args(),
+            *self._velocity, *self._update[:2], *self._buffers(), self._speed2, self._coef, f_int1, self._acc, v_out)
