@@ -173,15 +173,6 @@ def internal_force(x, parent, fixed, vpos, vnode, pair_node, ia, sa, ib, sb, a0,
         fbx = fb_a * ax + fb_u * ux + fb_a0 * a0x + fb_c0 * c0x
         fby = fb_a * ay + fb_u * uy + fb_a0 * a0y + fb_c0 * c0y
         fbz = fb_a * az + fb_u * uz + fb_a0 * a0z + fb_c0 * c0z
-        if torsion:
-            r = _torsion_pair((ax, ay, az), (ux, uy, uz), la, lb, (a0x, a0y, a0z), (c0x, c0y, c0z), al, k1[p],
-                              tw_kt[p], phi[tw_k[p]], phi[tw_b[p]])
-            fax += r[0][0]
-            fay += r[0][1]
-            faz += r[0][2]
-            fbx += r[1][0]
-            fby += r[1][1]
-            fbz += r[1][2]
         na = pair_node[p, 0]
         nk = pair_node[p, 1]
         nb = pair_node[p, 2]
@@ -197,6 +188,27 @@ def internal_force(x, parent, fixed, vpos, vnode, pair_node, ia, sa, ib, sb, a0,
             force[nk, 0] -= fax + fbx
             force[nk, 1] -= fay + fby
             force[nk, 2] -= faz + fbz
+    if torsion:
+        # the torsion terms' forces at that twist (a loop of their own: one large loop body with both
+        # laws compiles to slower code than the two)
+        for p in range(npair):
+            xa = ia[p]
+            xb = ib[p]
+            a = (sa[p] * unit[xa, 0], sa[p] * unit[xa, 1], sa[p] * unit[xa, 2])
+            u = (sb[p] * unit[xb, 0], sb[p] * unit[xb, 1], sb[p] * unit[xb, 2])
+            r = _torsion_pair(a, u, length[xa], length[xb], (a0[p, 0], a0[p, 1], a0[p, 2]),
+                              (c0[p, 0], c0[p, 1], c0[p, 2]), alpha[p], k1[p], tw_kt[p], phi[tw_k[p]], phi[tw_b[p]])
+            fa = r[0]
+            fb = r[1]
+            na = pair_node[p, 0]
+            nk = pair_node[p, 1]
+            nb = pair_node[p, 2]
+            for q in range(3):
+                if na < n:
+                    force[na, q] += fa[q]
+                if nb < n:
+                    force[nb, q] += fb[q]
+                force[nk, q] -= fa[q] + fb[q]
     for k in range(n):
         if fixed[k]:
             force[k, 0] = 0.0

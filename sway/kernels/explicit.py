@@ -116,7 +116,13 @@ class ExplicitKernel:
         self._acc = np.empty((n, 3))
         self._wind = np.empty((n, 3))
         self._no_extra = np.zeros((1, 3))
-        self._f_int = np.empty((n, 3))
+        self._f_int = (np.empty((n, 3)), np.empty((n, 3)))
+        self._x1 = (np.empty((n, 3)), np.empty((n, 3)))
+        self._v_half = np.empty((n, 3))
+        self._v_pred = np.empty((n, 3))
+        self._v_out = np.empty((n, 3))
+        self._extra_buffer = np.zeros((n, 3))
+        self._verlet_cache = None
 
     @staticmethod
     def _torsion_arrays(model, alpha):
@@ -209,3 +215,71 @@ class ExplicitKernel:
         _compiled().verlet_second_half(
             x1, v_pred, v_half, self._wind_array(wind_velocity), e, has, float(h), *self._internal_args(),
             *self._velocity, *self._update[:2], *self._buffers(), self._speed2, self._coef, f_int1, self._acc, v_out)
+
+    # -- whole steps on states (what the explicit integrators call) ----------------------------
+
+    def _in(self, a) -> np.ndarray:
+        return a if a.dtype == np.float64 and a.flags.c_contiguous else np.ascontiguousarray(a, dtype=np.float64)
+
+    def _extra_forces(self, forces, time: float, x, v):
+        """The extra node forces (:mod:`sway.forces`) summed at (time, x, v), or None without any."""
+        if not forces:
+            return None
+        from sway.forces import total_force
+
+        out = self._extra_buffer
+        out.fill(0.0)
+        return total_force(forces, time, x, v, out=out)
+
+    @staticmethod
+    def _writable(a) -> bool:
+        return a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable
+
+    def reset(self) -> None:
+        """Forget the Verlet step's kept force (call when the state was changed from outside)."""
+        self._verlet_cache = None
+
+    def step_symplectic_euler(self, state_in, state_out, wind, h: float, forces=()) -> None:
+        """One symplectic Euler step of ``state_in`` into ``state_out`` (may be the same state):
+        the wind sampled at (t0, x0), ``forces`` at (t0, x0, v0), then the fused compiled step."""
+        t0 = float(state_in.time)
+        x0, v0 = self._in(state_in.position), self._in(state_in.velocity)
+        w = wind.velocity(t0, x0)
+        extra = self._extra_forces(forces, t0, x0, v0)
+        xo, vo = state_out.position, state_out.velocity
+        if self._writable(xo) and self._writable(vo):
+            self.symplectic_euler(x0, v0, w, extra, h, xo, vo)
+        else:
+            x1, v1 = self._x1[0], self._v_half
+            self.symplectic_euler(x0, v0, w, extra, h, x1, v1)
+            xo[...] = x1
+            vo[...] = v1
+        state_out.time = t0 + h
+
+    def step_verlet(self, state_in, state_out, wind, h: float, forces=()) -> None:
+        """One velocity Verlet step (as :class:`~sway.integrate.IntegratorVerlet`): the internal
+        force at the end of a step and the wind there are kept for the next step's start."""
+        t0 = float(state_in.time)
+        x0, v0 = self._in(state_in.position), self._in(state_in.velocity)
+        c = self._verlet_cache
+        if c is not None and abs(c[0] - t0) <= 1e-9 * (1.0 + abs(t0)) and c[2] is wind and np.array_equal(c[1], x0):
+            f0, w0, j = c[3], c[4], c[5]
+        else:
+            j = 0
+            f0 = self.internal_force(x0, out=self._f_int[j])
+            w0 = wind.velocity(t0, x0)
+        i = 1 - j  # ping-pong: the kept x1 / F(x1) of the last step stay intact while this one runs
+        x1, f1 = self._x1[i], self._f_int[i]
+        self.verlet_first_half(x0, v0, f0, w0, self._extra_forces(forces, t0, x0, v0), h, x1, self._v_half,
+                               self._v_pred)
+        t1 = t0 + h
+        w1 = wind.velocity(t1, x1)
+        extra1 = self._extra_forces(forces, t1, x1, self._v_pred)
+        vo = state_out.velocity
+        target = vo if self._writable(vo) else self._v_out
+        self.verlet_second_half(x1, self._v_pred, self._v_half, w1, extra1, h, f1, target)
+        if target is not vo:
+            vo[...] = target
+        state_out.position[...] = x1
+        state_out.time = t1
+        self._verlet_cache = (t1, x1, wind, f1, w1, i)
