@@ -168,7 +168,7 @@ def copy_bandwidth() -> dict:
 
 def loop_step_function(model, wind, dt):
     """Symplectic Euler with the per-node loop oracle's forces (the reference, slow by design)."""
-    from sway.model_loop import ModelLoop
+    from sway.reference.model_loop import ModelLoop
 
     loop = ModelLoop(model)
     inv_m = np.where(model.node_fixed, 0.0, 1.0 / model.node_mass)[:, None]

@@ -26,7 +26,9 @@ def scale(x, p):  # pragma: no cover
     return (x * p[0], x * p[1], x * p[2])
 
 @njit(cache=True, error_model="numpy")
-def pair(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb):  # pragma: no cover
+def pair_at(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb, psi):  # pragma: no cover
+    """``pair`` with the reference twist ``psi`` given (from ``pair_scalars`` of the same a, u:
+    the compiled explicit step computes it once for the twist solve and reuses it here)."""
     q1 = 1.0 / (1.0 + dot(a, a0))
     s = (dot(a, c0) + alpha) * q1
     beta = lin(2.0 * alpha - s, a, 1.0, lin(-s, a0, 1.0, c0))
@@ -36,20 +38,6 @@ def pair(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb):  # pragma: no cover
     bu = dot(beta, u)
     g1 = dot(u, ba)
     g2 = bu - abeta * au
-    # reference twist from unnormalised quaternions (see reference_twist)
-    sk = 1.0 + dot(a0, a)
-    vk = cross(a0, a)
-    st = 1.0 + bu
-    vt = cross(beta, u)
-    sc = 1.0 + dot(c0, u)
-    vc = scale(-1.0, cross(c0, u))
-    s1 = st * sk - dot(vt, vk)
-    v1 = lin(st, vk, sk, vt)
-    v1 = lin(1.0, v1, 1.0, cross(vt, vk))
-    s2 = sc * s1 - dot(vc, v1)
-    v2 = lin(sc, v1, s1, vc)
-    v2 = lin(1.0, v2, 1.0, cross(vc, v1))
-    psi = -2.0 * np.arctan(dot(v2, c0) / s2)
     pos = g2.real > 0.0
     h = 0.5 * pk * pk if pos else 0.0 * pk
     big_v = lin(pk, ba, -h, lin(1.0, beta, -abeta, a))
@@ -73,6 +61,10 @@ def pair(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb):  # pragma: no cover
     grad_a = scale(1.0 / la, lin(1.0, grad_a, -dot(a, grad_a), a))
     de_k = -k1 * lb * lb * (g1 - (pk if pos else 0.0 * pk) * g2) + ktau * alpha
     return scale(-1.0, grad_a), scale(-1.0, grad_b), de_k, ktau, g1, g2, psi
+
+@njit(cache=True, error_model="numpy")
+def pair(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb):  # pragma: no cover
+    return pair_at(a, u, la, lb, a0, c0, alpha, k1, kt, pk, pb, pair_scalars(a, u, a0, c0, alpha)[2])
 
 @njit(cache=True, error_model="numpy")
 def pair_scalars(a, u, a0, c0, alpha):  # pragma: no cover - compiled

@@ -8,6 +8,7 @@ import numpy as np
 
 from sway.wind import Wind
 from sway.integrators.base import Integrator
+from sway.kernels.explicit import explicit_kernel_for
 
 
 __all__ = ["IntegratorVerlet"]
@@ -20,18 +21,32 @@ class IntegratorVerlet(Integrator):
     forces see a first-order prediction of ``v1``, which keeps the method second order with damping
     and drag); ``v1 = v_half + dt/2 a1``. The elastic force and wind at ``x1`` are kept for the next
     step. Explicit, stable for ``dt < 2 / omega_max`` (undamped).
+
+    Args:
+        model, safety, forces: as for :class:`~sway.integrators.base.Integrator`.
+        kernel: ``"compiled"`` (the fused numba step of :mod:`sway.kernels`: two calls per step, the
+            wind and extra forces at x1 sampled in between), ``"numpy"`` (the vectorised numpy path;
+            equal to round-off), or None (default): compiled for a SwayModel when numba is importable.
     """
 
     name = "verlet"
 
-    def __init__(self, model: Any, *, safety: float = 0.8, forces: Any = None) -> None:
+    def __init__(self, model: Any, *, safety: float = 0.8, forces: Any = None, kernel: str | None = None) -> None:
         super().__init__(model, safety=safety, forces=forces)
+        self._kernel = explicit_kernel_for(model, kernel, type(self).__name__)
+        #: which path steps: "compiled" or "numpy"
+        self.kernel = "numpy" if self._kernel is None else "compiled"
         self._cache: tuple | None = None  # (time, position copy, wind, internal force, wind velocity)
         self._serial: int | None = None  # model.link_serial right after our last internal_force
 
     def reset(self, state: Any) -> None:
         self._cache = None
         self._serial = None
+        if self._kernel is not None:
+            self._kernel.reset()
+
+    def to_dict(self) -> dict:
+        return {**super().to_dict(), "kernel": self.kernel}
 
     def _start_forces(self, t: float, x0: np.ndarray, wind: Wind) -> tuple[np.ndarray, np.ndarray]:
         c = self._cache
@@ -43,6 +58,9 @@ class IntegratorVerlet(Integrator):
 
     def step(self, state_in: Any, state_out: Any, wind: Wind, dt: float) -> None:
         h = self._check_step(state_in, state_out, dt)
+        if self._kernel is not None:
+            self._kernel.step_verlet(state_in, state_out, wind, h, self.forces)
+            return
         t0 = float(state_in.time)
         x0, v0 = state_in.position, state_in.velocity
         f_int0, w0 = self._start_forces(t0, x0, wind)

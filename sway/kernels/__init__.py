@@ -3,6 +3,6 @@
 Importing this package imports no numba; the compiled modules load on first use.
 """
 
-from sway.kernels.explicit import ExplicitKernel, compiled_available
+from sway.kernels.explicit import KERNELS, ExplicitKernel, compiled_available, explicit_kernel_for
 
-__all__ = ["ExplicitKernel", "compiled_available"]
+__all__ = ["ExplicitKernel", "KERNELS", "compiled_available", "explicit_kernel_for"]

@@ -14,8 +14,8 @@ a pair's directions are ``sign * unit[index]``, exactly as the numpy model's +/-
 import numpy as np
 from numba import njit
 
-from sway._torsion_numba import pair as _torsion_pair
-from sway._torsion_numba import pair_scalars as _torsion_scalars
+from sway.forces._torsion_numba import pair_at as _torsion_pair_at
+from sway.forces._torsion_numba import pair_scalars as _torsion_scalars
 
 _OPT = dict(cache=True, error_model="numpy", fastmath=False, nogil=True)
 
@@ -105,6 +105,7 @@ def internal_force(x, parent, fixed, vpos, vnode, pair_node, ia, sa, ib, sb, a0,
             u = (sb[p] * unit[xb, 0], sb[p] * unit[xb, 1], sb[p] * unit[xb, 2])
             g1, g2, psi = _torsion_scalars(a, u, (a0[p, 0], a0[p, 1], a0[p, 2]), (c0[p, 0], c0[p, 1], c0[p, 2]),
                                            alpha[p])
+            tw_g[p] = psi  # kept for the forces below (the same a, u: the same psi)
             lb = length[xb]
             klb2 = k1[p] * lb * lb
             tk = tw_k[p]
@@ -196,8 +197,9 @@ def internal_force(x, parent, fixed, vpos, vnode, pair_node, ia, sa, ib, sb, a0,
             xb = ib[p]
             a = (sa[p] * unit[xa, 0], sa[p] * unit[xa, 1], sa[p] * unit[xa, 2])
             u = (sb[p] * unit[xb, 0], sb[p] * unit[xb, 1], sb[p] * unit[xb, 2])
-            r = _torsion_pair(a, u, length[xa], length[xb], (a0[p, 0], a0[p, 1], a0[p, 2]),
-                              (c0[p, 0], c0[p, 1], c0[p, 2]), alpha[p], k1[p], tw_kt[p], phi[tw_k[p]], phi[tw_b[p]])
+            r = _torsion_pair_at(a, u, length[xa], length[xb], (a0[p, 0], a0[p, 1], a0[p, 2]),
+                                 (c0[p, 0], c0[p, 1], c0[p, 2]), alpha[p], k1[p], tw_kt[p], phi[tw_k[p]],
+                                 phi[tw_b[p]], tw_g[p])
             fa = r[0]
             fb = r[1]
             na = pair_node[p, 0]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ExplicitKernel", "compiled_available"]
+__all__ = ["ExplicitKernel", "KERNELS", "compiled_available", "explicit_kernel_for"]
 
 _MODULE = None
 
@@ -58,7 +58,8 @@ class ExplicitKernel:
     """
 
     def __init__(self, model) -> None:
-        from sway.model import ModelReading, _drag_parts
+        from sway.forces.drag import drag_parts as _drag_parts
+        from sway.model import ModelReading
 
         self.model = model
         tree = model.node_tree
@@ -107,7 +108,7 @@ class ExplicitKernel:
         t = self._torsion[4].shape[0]
         self._unit = np.zeros((n + v, 3))
         self._length = np.ones(n + v)
-        self._tw_g = np.zeros((3, 1))
+        self._tw_g = np.zeros(int(model.pair_node.shape[0]) if model.torsion else 1)  # psi of each pair
         self._tw_work = np.zeros((3, max(t, 1)))
         self._phi = np.zeros(t + 1)
         self._speed2 = np.empty(n)
@@ -283,3 +284,33 @@ class ExplicitKernel:
         state_out.position[...] = x1
         state_out.time = t1
         self._verlet_cache = (t1, x1, wind, f1, w1, i)
+
+
+KERNELS = ("compiled", "numpy")
+
+
+def explicit_kernel_for(model, kernel: str | None, owner: str) -> ExplicitKernel | None:
+    """The :class:`ExplicitKernel` an explicit integrator steps with, or None for its numpy path.
+
+    Args:
+        model: the integrator's model.
+        kernel: ``"compiled"`` (the fused numba step), ``"numpy"`` (the vectorised numpy path), or
+            None: compiled for a :class:`~sway.model.SwayModel` when numba is importable, else numpy.
+        owner: the integrator's class name, for messages.
+
+    Raises:
+        ValueError: an unknown ``kernel``, or ``"compiled"`` where it cannot run.
+    """
+    from sway.model import SwayModel
+
+    if kernel is not None and kernel not in KERNELS:
+        raise ValueError(f"{owner} kernel must be one of {list(KERNELS)} or None, got {kernel!r}")
+    if kernel == "numpy":
+        return None
+    usable = isinstance(model, SwayModel) and compiled_available()
+    if kernel is None:
+        return ExplicitKernel(model) if usable else None
+    if not usable:
+        raise ValueError(f"{owner} kernel='compiled' needs a SwayModel and numba (got a "
+                         f"{type(model).__name__}{'' if compiled_available() else ', numba not importable'})")
+    return ExplicitKernel(model)

@@ -10,7 +10,7 @@ from sway.integrate import IntegratorSymplecticEuler, IntegratorVerlet
 from sway.kernels import ExplicitKernel
 from sway.material import Material
 from sway.model import build_model
-from sway.model_loop import ModelLoop
+from sway.reference.model_loop import ModelLoop
 from sway.wind import WindGust
 from tests.sway.frames import azimuth_frame
 from tests.sway.test_model_trees import tree29
@@ -123,3 +123,42 @@ def test_compiled_step_equals_the_numpy_step_over_300_steps(method, cls, case):
     # equal to round-off: 1e-12 of the tree's size, and the velocity that error makes at omega_max
     assert np.abs(xa - xb).max() <= 1e-12 * size
     assert np.abs(va - vb).max() <= 1e-12 * omega * size
+
+
+@pytest.mark.parametrize("cls", [IntegratorSymplecticEuler, IntegratorVerlet])
+def test_integrators_step_with_the_kernel_by_default_and_equal_their_numpy_path(cls):
+    from sway.state import SwayState
+
+    model = model_of("azimuth_frame", "balanced", True)
+    tip = int(model.node_count - 1)
+    forces = (TimeForce(lambda t: np.array([0.0, 3.0, 0.0]) * (t > 1e-4), [tip]),)
+    wind = WindGust(speed=8.0, direction=(0.2, 1.0, 0.0))
+    compiled = cls(model, forces=forces)
+    numpy_path = cls(model, forces=forces, kernel="numpy")
+    assert compiled.kernel == "compiled" and numpy_path.kernel == "numpy"
+    assert compiled.to_dict()["kernel"] == "compiled"
+    h = compiled.stable_step()
+    # in place (state_in is state_out) for the compiled run, ping-pong for the numpy one
+    a = model.rest_state()
+    b, c = model.rest_state(), model.rest_state()
+    for _ in range(200):
+        compiled.step(a, a, wind, h)
+        numpy_path.step(b, c, wind, h)
+        b, c = c, b
+    size = np.abs(model.rest_position - model.rest_position[0]).max()
+    assert np.abs(b.position - model.rest_position).max() > 1e-6 * size
+    assert a.time == pytest.approx(b.time)
+    assert np.abs(a.position - b.position).max() <= 1e-12 * size
+    assert np.abs(a.velocity - b.velocity).max() <= 1e-12 * compiled.omega_max() * size
+    # a state changed from outside between steps is taken as it is (no stale kept force)
+    a2 = SwayState(a.time, a.position + 1e-4, a.velocity.copy())
+    b2 = SwayState(a.time, a.position + 1e-4, a.velocity.copy())
+    compiled.step(a2, a2, wind, h)
+    numpy_path.step(b2, b2, wind, h)
+    assert np.abs(a2.velocity - b2.velocity).max() <= 1e-12 * compiled.omega_max() * size
+
+
+def test_kernel_option_is_checked():
+    model = model_of("tree29", "balanced", True)
+    with pytest.raises(ValueError, match="kernel"):
+        IntegratorSymplecticEuler(model, kernel="fortran")
