@@ -171,3 +171,27 @@ def test_plan_records_and_checks(planned):
     with pytest.raises(ValueError, match="tolerance_px"):
         plan_lod(trees, camera, tolerance_px=0.0, duration=DURATION, frame_rate=FRAME_RATE, species={"sapling": sp})
     assert isinstance(lods[0], TreeLod) and plan_lod([], camera, duration=1.0, frame_rate=24.0) == []
+
+
+def test_the_plan_does_not_follow_the_timer(planned, monkeypatch):
+    """Measured timings vary run to run; the plan (so the stage and the layers' hashes) must not."""
+    import time as _time
+
+    import treesway.forest.lod as forest_lod
+    import treesway.lod as single_lod
+
+    camera, trees, lods, _ = planned
+    rng = np.random.default_rng(0)
+    clock = [0.0]
+
+    def noisy():
+        clock[0] += float(rng.exponential(5.0))  # every timed stretch takes a random time
+        return clock[0]
+
+    fake = type("T", (), {"perf_counter": staticmethod(noisy), "process_time": staticmethod(_time.process_time)})
+    monkeypatch.setattr(single_lod, "time", fake)
+    monkeypatch.setattr(forest_lod, "time", fake)
+    monkeypatch.setattr(forest_lod, "_TRIALS_MEMO", {})
+    again = plan_lod(trees, camera, tolerance_px=TOLERANCE, duration=DURATION, frame_rate=FRAME_RATE, wind=WIND,
+                     prototype_count=2, seed=5, **TRIALS)
+    assert [x.to_dict() for x in again] == [x.to_dict() for x in lods]
