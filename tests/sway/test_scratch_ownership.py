@@ -21,6 +21,15 @@ from sway.wind import Wind, WindGust
 from tests.sway.frames import azimuth_frame
 
 STEPS = 12
+#: the methods compared: the explicit ones on their default (compiled, sway.kernels) path and on the
+#: numpy path (the model's force functions with the integrator's workspace)
+METHODS = {
+    "symplectic-euler": (IntegratorSymplecticEuler, {}),
+    "verlet": (IntegratorVerlet, {}),
+    "symplectic-numpy": (IntegratorSymplecticEuler, {"kernel": "numpy"}),
+    "verlet-numpy": (IntegratorVerlet, {"kernel": "numpy"}),
+    "implicit": (IntegratorImplicit, {}),
+}
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +42,7 @@ def model():
 def steps(model):
     """Each method's step: half the explicit stable step, 1 ms for the implicit one."""
     explicit = 0.5 * min(IntegratorSymplecticEuler(model).stable_step(), IntegratorVerlet(model).stable_step())
-    return {IntegratorSymplecticEuler: explicit, IntegratorVerlet: explicit, IntegratorImplicit: 1e-3}
+    return {name: (1e-3 if cls is IntegratorImplicit else explicit) for name, (cls, _) in METHODS.items()}
 
 
 def start(model):
@@ -55,9 +64,10 @@ def wind_b():
 class Runner:
     """One integrator's run: its own states, stepped one step at a time, its positions recorded."""
 
-    def __init__(self, cls, model, wind, steps):
-        self.dt = steps[cls]
-        self.integ = cls(model)
+    def __init__(self, name, model, wind, steps):
+        self.dt = steps[name]
+        cls, options = METHODS[name]
+        self.integ = cls(model, **options)
         self.wind = wind
         self.a = start(model)
         self.b = self.a.copy()
@@ -84,43 +94,46 @@ class HandOff(Wind):
         return self.wind.max_speed()
 
 
-def alone(cls, model, wind, steps, count):
-    r = Runner(cls, model, wind, steps)
+def alone(name, model, wind, steps, count):
+    r = Runner(name, model, wind, steps)
     for _ in range(count):
         r.step()
     return np.array(r.path)
 
 
 PAIRS = [
-    (IntegratorSymplecticEuler, IntegratorVerlet),
-    (IntegratorVerlet, IntegratorSymplecticEuler),
-    (IntegratorImplicit, IntegratorSymplecticEuler),
-    (IntegratorVerlet, IntegratorImplicit),
-    (IntegratorVerlet, IntegratorVerlet),
+    ("symplectic-euler", "verlet"),
+    ("verlet", "symplectic-euler"),
+    ("implicit", "symplectic-euler"),
+    ("verlet", "implicit"),
+    ("verlet", "verlet"),
+    ("verlet-numpy", "symplectic-numpy"),
+    ("verlet-numpy", "implicit"),
+    ("symplectic-numpy", "verlet-numpy"),
 ]
-IDS = [f"{a.name}+{b.name}" for a, b in PAIRS]
+IDS = [f"{a}+{b}" for a, b in PAIRS]
 
 
-@pytest.mark.parametrize(("cls_a", "cls_b"), PAIRS, ids=IDS)
-def test_alternating_steps_match_each_run_alone(model, steps, cls_a, cls_b):
-    ra, rb = Runner(cls_a, model, wind_a(), steps), Runner(cls_b, model, wind_b(), steps)
+@pytest.mark.parametrize(("method_a", "method_b"), PAIRS, ids=IDS)
+def test_alternating_steps_match_each_run_alone(model, steps, method_a, method_b):
+    ra, rb = Runner(method_a, model, wind_a(), steps), Runner(method_b, model, wind_b(), steps)
     for _ in range(STEPS):
         ra.step()
         rb.step()
-    np.testing.assert_array_equal(np.array(ra.path), alone(cls_a, model, wind_a(), steps, STEPS))
-    np.testing.assert_array_equal(np.array(rb.path), alone(cls_b, model, wind_b(), steps, STEPS))
+    np.testing.assert_array_equal(np.array(ra.path), alone(method_a, model, wind_a(), steps, STEPS))
+    np.testing.assert_array_equal(np.array(rb.path), alone(method_b, model, wind_b(), steps, STEPS))
 
 
-@pytest.mark.parametrize(("cls_a", "cls_b"), PAIRS, ids=IDS)
-def test_steps_inside_each_others_steps_match_each_run_alone(model, steps, cls_a, cls_b):
-    rb = Runner(cls_b, model, wind_b(), steps)
-    ra = Runner(cls_a, model, wind_a(), steps)
+@pytest.mark.parametrize(("method_a", "method_b"), PAIRS, ids=IDS)
+def test_steps_inside_each_others_steps_match_each_run_alone(model, steps, method_a, method_b):
+    rb = Runner(method_b, model, wind_b(), steps)
+    ra = Runner(method_a, model, wind_a(), steps)
     handoff = HandOff(wind_a(), rb)
     for _ in range(STEPS):
         ra.step(handoff)
     assert len(rb.path) >= STEPS  # B really stepped inside A's steps
-    np.testing.assert_array_equal(np.array(ra.path), alone(cls_a, model, wind_a(), steps, STEPS))
-    np.testing.assert_array_equal(np.array(rb.path), alone(cls_b, model, wind_b(), steps, len(rb.path)))
+    np.testing.assert_array_equal(np.array(ra.path), alone(method_a, model, wind_a(), steps, STEPS))
+    np.testing.assert_array_equal(np.array(rb.path), alone(method_b, model, wind_b(), steps, len(rb.path)))
 
 
 @pytest.mark.parametrize("torsion", [True, False], ids=["torsion", "no-torsion"])
