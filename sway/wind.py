@@ -448,6 +448,11 @@ class WindTurbulent(Wind):
 
     def _sum_modes(self, x: np.ndarray, phase0: np.ndarray) -> np.ndarray:
         out = np.empty((x.shape[0], 3))
+        kernel = _compiled_sum_modes()
+        if kernel is not None:  # one pass per point: no (N, M) phase array, no thin BLAS products
+            kernel(np.ascontiguousarray(x, dtype=np.float64), self.mode_wavevector,
+                   np.ascontiguousarray(phase0, dtype=np.float64), self.mode_amplitude, out)
+            return out
         chunk = max(1, (1 << 20) // self.mode_count)  # about 8 MB of phases at a time
         buf = np.empty((min(chunk, x.shape[0]), self.mode_count))
         for lo in range(0, x.shape[0], chunk):
@@ -490,6 +495,20 @@ class WindTurbulent(Wind):
                 "mode_count": self.mode_count, "min_length": self.min_length,
                 "component_ratio": list(self.component_ratio), "start": self.start, "stop": self.stop,
                 "ramp": self.ramp, "seed": self.seed}
+
+
+_SUM_MODES: list = []
+
+
+def _compiled_sum_modes():
+    """The compiled mode sum (:mod:`sway.kernels.wind_modes`), or None without numba (loaded once)."""
+    if not _SUM_MODES:
+        try:
+            from sway.kernels.wind_modes import sum_modes
+        except ImportError:  # pragma: no cover - numba is a base dependency
+            sum_modes = None
+        _SUM_MODES.append(sum_modes)
+    return _SUM_MODES[0]
 
 
 def _wind_frame(d: np.ndarray) -> np.ndarray:
