@@ -18,6 +18,16 @@ from sway.integrators.base import Integrator, _first_angular_frequency, _free_do
 __all__ = ["IntegratorImplicit", "ImplicitMethod"]
 
 
+def _compiled_assembly_fits(model: Any) -> bool:
+    """Whether the compiled assembly (:mod:`sway.kernels.assembly`) can stand in for the model's
+    own stiffness: numba is there and the model is a SwayModel whose stiffness is the class's."""
+    from sway.kernels.assembly import assembly_available
+    from sway.model import SwayModel
+
+    return (assembly_available() and isinstance(model, SwayModel)
+            and type(model).stiffness_blocks is SwayModel.stiffness_blocks)
+
+
 class ImplicitMethod(str, Enum):
     """The implicit schemes offered by :class:`IntegratorImplicit`."""
 
@@ -50,7 +60,20 @@ class IntegratorImplicit(Integrator):
     damps the swing (we measured a peak tip deflection halved on the soft paper rod at 24 steps/s);
     at the predictor the first Newton update already removes almost all of it. Further iterations
     reuse the factorisation (a chord method) until the update is below ``newton_tolerance``. The
-    wind acts at the end of the step (at its middle for the trapezoid), sampled at ``x0``.
+    wind acts at the end of the step (at its middle for the trapezoid), sampled once per step at
+    ``x0`` (all three schemes take it so; a split step samples it again for each half).
+
+    ``J`` is assembled by compiled code (:mod:`sway.kernels.assembly`: the stiffness, its twist
+    blocks and the analytic ``C`` added straight into the data of a sparsity pattern fixed once),
+    and by default (``reuse_factorization``) its factorisation is kept across steps while it still
+    converges (modified Newton): a step of the same size first iterates with the last
+    factorisation from its own predictor, ``v1 += J_old^-1 (-r(v1))``, until the residual is
+    ``reuse_tolerance`` of the predictor's; if an iteration reduces it by less than
+    ``reuse_contraction`` (the old ``J`` has gone stale), or the step size changed, the step starts
+    over as above with ``J`` evaluated and factored at its predictor (and after failed tries the
+    next one waits 1, 3, 7, ... up to 31 steps). The reused steps are thus
+    solved more tightly than the single fresh Newton step, and the trajectories agree with the
+    refactor-every-step run (``reuse_factorization=False``) well inside the truncation error.
 
     Args:
         model: the SwayModel.
@@ -92,6 +115,17 @@ class IntegratorImplicit(Integrator):
             residual (the trapezoid also takes ``force(t0, x0, v0)``), and a force's
             ``jacobian(t, x, v) -> (dF/dx, dF/dv)`` at the Newton predictor joins the Newton matrix
             as ``-a^2 dF/dx - a dF/dv`` (refreshed with the stiffness, see ``jacobian_update``).
+        reuse_factorization: keep the factorisation across steps while the iterations with it
+            converge (default True; see above). False: evaluate and factor ``J`` at every step's
+            predictor (the method as it was; ``jacobian_update`` > 1 also turns the adaptive reuse off).
+        reuse_tolerance: a reused factorisation's iterations stop once the residual is this share
+            of the predictor's (in (0, 1), default 1e-3), or below the acceptance floor.
+        reuse_contraction: an iteration with a reused factorisation must reduce the residual at
+            least by this factor (in (0, 1), default 0.3), else ``J`` is renewed.
+        reuse_iterations: most iterations with a reused factorisation per step (>= 1, default 6).
+        compiled: assemble ``J`` with the compiled kernels (default None: when numba is there and
+            the model is a :class:`~sway.model.SwayModel`); False: the numpy assembly (the
+            model's ``stiffness_blocks`` and central differences of its drag).
     """
 
     name = "implicit"
@@ -101,7 +135,9 @@ class IntegratorImplicit(Integrator):
                  newton_tolerance: float = 1e-9, jacobian_update: int = 1, steps_per_period: float = 20.0,
                  safety: float = 0.8, forces: Any = None, max_step_splits: int = 8,
                  accept_ratio: float = 0.5, max_step_rotation: float | None = 0.1,
-                 max_step_stretch: float | None = None) -> None:
+                 max_step_stretch: float | None = None, reuse_factorization: bool = True,
+                 reuse_tolerance: float = 1e-3, reuse_contraction: float = 0.3, reuse_iterations: int = 6,
+                 compiled: bool | None = None) -> None:
         super().__init__(model, safety=safety, forces=forces)
         if isinstance(steps_per_period, bool) or not isinstance(steps_per_period, (int, float)) or not (
                 steps_per_period > 0 and math.isfinite(steps_per_period)):
@@ -167,6 +203,30 @@ class IntegratorImplicit(Integrator):
                             and self._seg_parent.size else np.zeros(0))
         # the residual's scale for the acceptance floor: a gravity impulse per unit a, mass-weighted
         self._residual_scale = 9.81 * math.sqrt(float(np.sum(mass[~np.asarray(model.node_fixed, dtype=bool)])) or 1.0)
+        if not isinstance(reuse_factorization, (bool, np.bool_)):
+            raise TypeError(f"IntegratorImplicit reuse_factorization must be a bool, got {reuse_factorization!r}")
+        for label, value in (("reuse_tolerance", reuse_tolerance), ("reuse_contraction", reuse_contraction)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 < value < 1.0):
+                raise ValueError(f"IntegratorImplicit {label} must be in (0, 1), got {value!r}")
+        if isinstance(reuse_iterations, bool) or not isinstance(reuse_iterations, (int, np.integer)) or reuse_iterations < 1:
+            raise ValueError(f"IntegratorImplicit reuse_iterations must be an integer >= 1, got {reuse_iterations!r}")
+        if compiled is not None and not isinstance(compiled, (bool, np.bool_)):
+            raise TypeError(f"IntegratorImplicit compiled must be None or a bool, got {compiled!r}")
+        self.reuse_factorization = bool(reuse_factorization)
+        self.reuse_tolerance = float(reuse_tolerance)
+        self.reuse_contraction = float(reuse_contraction)
+        self.reuse_iterations = int(reuse_iterations)
+        self.compiled = _compiled_assembly_fits(model) if compiled is None else bool(compiled)
+        if self.compiled and not _compiled_assembly_fits(model):
+            raise ValueError("IntegratorImplicit compiled=True needs numba and a SwayModel")
+        self._assembly = None  # the compiled JacobianAssembly in this integrator's system ordering (built lazily)
+        self._k_data: np.ndarray | None = None
+        self._c_data: np.ndarray | None = None
+        #: steps solved with a reused factorisation, and the iterations they took (for benchmarks)
+        self.reused_steps = 0
+        self.reuse_iteration_count = 0
+        self._reuse_backoff = 0  # steps to skip after the next failed reuse (doubles while they fail)
+        self._reuse_wait = 0  # steps left before the next try
 
     def suggested_step(self) -> float:
         """The first natural period over ``steps_per_period`` [s] (an accuracy limit; any step is stable)."""
@@ -177,15 +237,20 @@ class IntegratorImplicit(Integrator):
         self._history = None
         self._retry = False
         self._K = None
+        self._k_data = None
         self._lu = {}
         self._steps_since_update = 0
+        self._reuse_backoff = 0
+        self._reuse_wait = 0
 
     def to_dict(self) -> dict:
         return {"name": self.name, "method": self.method.value, "newton_iterations": self.newton_iterations,
                 "newton_tolerance": self.newton_tolerance, "jacobian_update": self.jacobian_update,
                 "steps_per_period": self.steps_per_period, "max_step_splits": self.max_step_splits,
                 "accept_ratio": self.accept_ratio, "max_step_rotation": self.max_step_rotation,
-                "max_step_stretch": self.max_step_stretch}
+                "max_step_stretch": self.max_step_stretch, "reuse_factorization": self.reuse_factorization,
+                "reuse_tolerance": self.reuse_tolerance, "reuse_contraction": self.reuse_contraction,
+                "reuse_iterations": self.reuse_iterations}
 
     # -- Jacobians -------------------------------------------------------------------------------
 
@@ -205,6 +270,14 @@ class IntegratorImplicit(Integrator):
     def _update_jacobian(self, x: np.ndarray, v: np.ndarray, w: np.ndarray, t: float | None = None) -> None:
         self._force_jacobian = (total_jacobian(self.forces, float(t), x, v) if self.forces and t is not None
                                 else (None, None))
+        if self.compiled:
+            asm = self._system_assembly()
+            self._k_data = asm.stiffness_data(x, out=self._k_data)
+            self._c_data = asm.velocity_data(x, v, w, out=self._c_data)
+            self._K = True  # the Jacobians are in _k_data / _c_data
+            self._lu = {}
+            self._steps_since_update = 0
+            return
         self._twist = None
         if getattr(self.model, "torsion", False):
             # the twist stays a zero-mass unknown of the Newton system (the condensed K is dense)
@@ -250,6 +323,8 @@ class IntegratorImplicit(Integrator):
         lu = self._lu.get(a)
         if lu is not None:
             return lu
+        if self.compiled:
+            return self._factor_compiled(a)
         K = self._K
         _, _, keep, inverse, indices, indptr, nnz = self._pattern(K)
         values = np.concatenate([(a * a) * K.data, a * self._C_blocks.reshape(-1), self._mass3])[keep]
@@ -314,8 +389,70 @@ class IntegratorImplicit(Integrator):
         values = np.concatenate([A.data, a2 * k_xt_data, a2 * k_xt_data, a2 * k_tt.data])
         return sp.csc_matrix((values[source], indices, indptr), shape=shape)
 
+    def _system_assembly(self) -> Any:
+        """The compiled assembly in this integrator's ordering: the free dofs leaves first, each twist
+        unknown (torsion) right after its node's dofs (no fill-in in the LU), built once."""
+        if self._assembly is not None:
+            return self._assembly
+        from sway.kernels.assembly import JacobianAssembly
+
+        size = self._dof_order.size
+        dof_index = self._dof_slot.copy()
+        twist_index = None
+        total = size
+        if getattr(self.model, "torsion", False):
+            node = self._dof_order // 3
+            first: dict = {}
+            for i, nd in enumerate(node.tolist()):
+                first.setdefault(nd, i)
+            rank_x = np.array([first[nd] for nd in node.tolist()], dtype=np.int64)
+            tnode = np.asarray(self.model.twist_node, dtype=np.int64)
+            rank_t = np.array([first.get(int(nd), -1) for nd in tnode], dtype=np.int64)
+            perm = np.lexsort((np.concatenate([self._dof_order % 3, np.full(tnode.size, 3)]),
+                               np.concatenate([rank_x, rank_t])))
+            inverse = np.empty_like(perm)
+            inverse[perm] = np.arange(perm.size)
+            free = dof_index >= 0
+            dof_index[free] = inverse[dof_index[free]]
+            twist_index = inverse[size + np.arange(tnode.size)]
+            total = size + tnode.size
+        self._assembly = JacobianAssembly(self.model, dof_index=dof_index, twist_index=twist_index, size=total)
+        self._sys_dof = np.flatnonzero(dof_index >= 0)  # the free global dofs
+        self._sys_index = dof_index[self._sys_dof]  # and their place in the system
+        return self._assembly
+
+    def _factor_compiled(self, a: float) -> Any:
+        """Factor ``M + a C + a^2 K`` (with the twist blocks) from the compiled assembly's data."""
+        asm = self._system_assembly()
+        A = asm.matrix(asm.newton_data(a, self._k_data, self._c_data))
+        jx, jv = self._force_jacobian
+        if jx is not None or jv is not None:
+            # the extra forces' Jacobians: A -= a^2 dF/dx + a dF/dv on the free dofs (system order)
+            extra = sp.csr_matrix((3 * self._node_count, 3 * self._node_count))
+            if jx is not None:
+                extra = extra + (a * a) * jx
+            if jv is not None:
+                extra = extra + a * jv
+            coo = sp.coo_matrix(extra)
+            index = np.full(3 * self._node_count, -1, dtype=np.int64)
+            index[self._sys_dof] = self._sys_index
+            r, c = index[coo.row], index[coo.col]
+            keep = (r >= 0) & (c >= 0)
+            A = (A - sp.csc_matrix((coo.data[keep], (r[keep], c[keep])), shape=A.shape)).tocsc()
+        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.1, options={"SymmetricMode": True})
+        self._lu[a] = lu
+        self.factorizations += 1
+        return lu
+
     def _solve(self, lu: Any, rhs: np.ndarray) -> np.ndarray:
         """Solve for the free dofs; rhs and result are (N, 3), zero on fixed nodes."""
+        if self.compiled:
+            b = np.zeros(self._assembly.size)
+            b[self._sys_index] = rhs.reshape(-1)[self._sys_dof]
+            sol = lu.solve(b)
+            out = np.zeros(3 * self._node_count)
+            out[self._sys_dof] = sol[self._sys_index]
+            return out.reshape(-1, 3)
         b = rhs.reshape(-1)[self._dof_order]
         out = np.zeros(3 * self._node_count)
         if getattr(self, "_twist", None) is not None:
@@ -403,22 +540,49 @@ class IntegratorImplicit(Integrator):
         if w is None:
             w = wind.velocity(t0 + h, x0)
         mass = self._mass3.reshape(-1, 3)
+
+        def residual(v: np.ndarray) -> tuple[np.ndarray, float]:
+            x = X + a * v
+            f = self.model.internal_force(x) + self._velocity_force(x, v, w)
+            r = mass * (v - V) - a * self._add_forces(f, t0 + h, x, v)
+            if G is not None:
+                r -= G
+            r *= self._free
+            return r, float(np.linalg.norm(r * self._inv_sqrt_mass))
+
         # Newton on v1 from the predictor v1 = v0, i.e. x1 = X + a v0: linearising there (not at x0)
         # keeps the stiff axial springs of a swinging branch from seeing a spurious stretch.
         v1 = v0.copy()
+        floor = 1e-9 * a * self._residual_scale
+        first = None
+        if (self.reuse_factorization and self.jacobian_update == 1 and not self._retry and self._K is not None
+                and a in self._lu):
+            if self._reuse_wait > 0:
+                self._reuse_wait -= 1
+            else:
+                # modified Newton: iterate with the last factorisation while it converges fast enough
+                first = residual(v1)
+                reused = self._reuse(first, residual, v1, a, floor)
+                if reused is not None and self._rotation_ok(x0, X + a * reused):
+                    self.reused_steps += 1
+                    self._reuse_backoff = 0
+                    return self._finish(t0, h, x0, v0, X, a, reused, method)
+                # a failed try costs an iteration: after failures wait 1, 3, 7, ... 31 steps before the next
+                self._reuse_backoff = min(2 * self._reuse_backoff + 1, 31)
+                self._reuse_wait = self._reuse_backoff
         refresh = self._K is None or self._steps_since_update >= self.jacobian_update or self._retry
+        if first is not None:
+            refresh = True  # the old factorisation went stale: renew it at the predictor
         converged = False
         best = None  # (residual norm, v1) of the best iterate: extra iterations never make it worse
         it = 0
         norm0 = norm = math.inf
         for it in range(self.newton_iterations + 1):
             x1 = X + a * v1
-            f1 = self.model.internal_force(x1) + self._velocity_force(x1, v1, w)
-            res = mass * (v1 - V) - a * self._add_forces(f1, t0 + h, x1, v1)
-            if G is not None:
-                res -= G
-            res *= self._free
-            norm = float(np.linalg.norm(res * self._inv_sqrt_mass))
+            if it == 0 and first is not None:
+                res, norm = first
+            else:
+                res, norm = residual(v1)
             if it == 0:
                 norm0 = norm
             if it >= 2 and not norm < best[0]:
@@ -436,15 +600,40 @@ class IntegratorImplicit(Integrator):
             v1 = v1 + delta
             converged = bool(np.abs(delta).max() <= self.newton_tolerance)
         self.last_newton_iterations = it
-        floor = 1e-9 * a * self._residual_scale
         accepted = final or ((norm <= self.accept_ratio * norm0 or norm <= floor)
                              and self._rotation_ok(x0, X + a * v1))
         if not accepted:
             self._retry = True  # the halves relinearise at their own predictors
             return x0, v0, False
-        self._retry = False
         if not converged and self.newton_iterations > 1:
             self.unconverged_steps += 1
+        return self._finish(t0, h, x0, v0, X, a, v1, method)
+
+    def _reuse(self, first: tuple, residual: Any, v1: np.ndarray, a: float, floor: float) -> np.ndarray | None:
+        """Iterate ``v1 += J_old^-1 (-r(v1))`` from the predictor with the kept factorisation; the
+        converged ``v1``, or None when an iteration reduced the residual by less than
+        ``reuse_contraction`` (or not at all, or to NaN) or ``reuse_iterations`` did not suffice."""
+        lu = self._lu[a]
+        res, norm = first
+        target = max(self.reuse_tolerance * norm, floor)
+        if norm <= floor:
+            return v1
+        for _ in range(self.reuse_iterations):
+            v_new = v1 + self._solve(lu, -res)
+            self.reuse_iteration_count += 1
+            res_new, norm_new = residual(v_new)
+            if not norm_new <= self.reuse_contraction * norm:  # also NaN
+                return None
+            v1, res, norm = v_new, res_new, norm_new
+            if norm <= target:
+                self.last_newton_iterations = 1
+                return v1
+        return None
+
+    def _finish(self, t0: float, h: float, x0: np.ndarray, v0: np.ndarray, X: np.ndarray, a: float,
+                v1: np.ndarray, method: ImplicitMethod) -> tuple[np.ndarray, np.ndarray, bool]:
+        """An accepted step: the new positions (projected when inextensible), the BDF2 history."""
+        self._retry = False
         x1 = X + a * v1
         if self.inextensible:
             self._project(x1, X, v1, a)  # keeps x1 = X + a v1 of the scheme

@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sway._torsion_numba import pair as _torsion_pair
+from sway.forces._torsion_numba import pair as _torsion_pair
 
 __all__ = ["assemble_stiffness", "assemble_velocity_jacobian"]
 

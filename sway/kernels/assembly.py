@@ -42,7 +42,8 @@ def assembly_available() -> bool:
 
 def _model_parts(model: Any) -> dict:
     """The model's constant arrays the assembly reads (the one place that knows where they live)."""
-    from sway.model import ModelReading, _drag_parts
+    from sway.forces.drag import drag_parts as _drag_parts
+    from sway.model import ModelReading
 
     tree = model.node_tree
     n = int(model.node_count)

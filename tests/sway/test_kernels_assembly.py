@@ -52,7 +52,7 @@ def test_compiled_stiffness_equals_the_models_to_round_off(tree_name, reading, t
 
 def _drag_loop(model, x, v, w):
     """Drag + damping per node, written as a loop over the nodes (complex-safe, the oracle)."""
-    from sway.model import _drag_parts
+    from sway.forces.drag import drag_parts as _drag_parts
 
     half, iso = _drag_parts(model.node_tree, model.material)
     parent = model.node_tree.node_parent
