@@ -52,8 +52,9 @@ class IntegratorImplicit(Integrator):
 
     Newton's method solves for ``v1``, starting from the predictor ``v1 = v0`` (``x1 = X + a v0``),
     with ``J = M + a C + a^2 K`` (``K`` the model's stiffness matrix ``-dF/dx``, ``C =
-    -d(damping + drag)/dv`` as per-node 3x3 blocks by central differences of the model's damping
-    and drag forces), both evaluated *at the predictor*. Linearising at the predictor rather than at
+    -d(damping + drag)/dv`` as per-node 3x3 blocks: analytic in the compiled assembly, central
+    differences of the model's damping and drag forces with ``compiled=False``), both evaluated
+    *at the predictor*. Linearising at the predictor rather than at
     ``x0`` (Baraff and Witkin's linearly implicit step) matters: a branch swinging through an angle
     ``theta`` per step moves its nodes along tangents, which the linearisation at ``x0`` sees as a
     stretch of order ``K_dis l theta^2`` of the stiff axial springs, a large spurious force that
