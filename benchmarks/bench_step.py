@@ -27,7 +27,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -35,53 +34,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from growth.nodes import node_tree_every_point  # noqa: E402
-from growth.skeleton import TreeSkeleton  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_sway import synthetic_arrays, tree_from_arrays  # noqa: E402
 
 BASELINE = Path("/work/wt/_base21639a4")
 WIND_SPEED = 5.0
-
-
-def synthetic_arrays(node_count: int, *, rng: int = 0):
-    """benchmarks/bench_sway.synthetic_tree's random tree, same numbers, in O(n) (a multiset of tips)."""
-    gen = np.random.default_rng(rng)
-    parent = np.empty(node_count, dtype=np.int64)
-    direction = np.empty((node_count, 3))
-    pos = np.empty((node_count, 3))
-    parent[0] = -1
-    pos[0] = 0.0
-    direction[0] = (0.0, 0.0, 1.0)
-    tips = [0]
-    count = Counter(tips)
-    for i in range(1, node_count):
-        if gen.random() < 0.08 and i > 3:
-            p = int(gen.integers(1, i))
-        else:
-            k = int(gen.integers(len(tips)))
-            p = tips[k]
-            tips[k] = i
-            count[p] -= 1
-            count[i] += 1
-        if count[p] <= 0 and p != 0:
-            tips.append(i)
-            count[i] += 1
-        d = direction[p] + 0.35 * gen.standard_normal(3)
-        d[2] = abs(d[2]) + 0.2
-        d /= np.linalg.norm(d)
-        direction[i] = d
-        parent[i] = p
-        pos[i] = pos[p] + 0.1 * d
-    below = np.ones(node_count)
-    for i in range(node_count - 1, 0, -1):
-        below[parent[i]] += below[i]
-    return pos, parent, 0.003 * np.sqrt(below)
-
-
-def tree_from_arrays(pos, parent, radius):
-    n = pos.shape[0]
-    skeleton = TreeSkeleton(point_position=pos, point_parent=parent, point_radius=radius,
-                            point_branch=np.zeros(n, dtype=np.int64), point_order=np.zeros(n, dtype=np.int64))
-    return node_tree_every_point(skeleton)
 
 
 def time_steps(step, state_pair, steps: int, repeats: int = 3) -> float:

@@ -12,6 +12,7 @@ import io
 import pstats
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,11 @@ from sway.wind import WindCalm, WindGust, WindTurbulent  # noqa: E402
 
 def synthetic_tree(node_count: int, *, rng: int = 0):
     """A random branching tree of ``node_count`` nodes (parents first), 0.1 m segments, pipe-model radii."""
+    return tree_from_arrays(*synthetic_arrays(node_count, rng=rng))
+
+
+def synthetic_arrays(node_count: int, *, rng: int = 0):
+    """The positions, parents and pipe-model radii of :func:`synthetic_tree`'s random tree, in O(n) (a multiset of tips)."""
     gen = np.random.default_rng(rng)
     parent = np.empty(node_count, dtype=np.int64)
     direction = np.empty((node_count, 3))
@@ -40,29 +46,36 @@ def synthetic_tree(node_count: int, *, rng: int = 0):
     pos[0] = 0.0
     direction[0] = (0.0, 0.0, 1.0)
     tips = [0]
+    count = Counter(tips)
     for i in range(1, node_count):
-        # extend a random tip; now and then branch from an inner node instead
         if gen.random() < 0.08 and i > 3:
             p = int(gen.integers(1, i))
         else:
             k = int(gen.integers(len(tips)))
             p = tips[k]
             tips[k] = i
-        if p not in tips and p != 0:
+            count[p] -= 1
+            count[i] += 1
+        if count[p] <= 0 and p != 0:
             tips.append(i)
+            count[i] += 1
         d = direction[p] + 0.35 * gen.standard_normal(3)
         d[2] = abs(d[2]) + 0.2
         d /= np.linalg.norm(d)
         direction[i] = d
         parent[i] = p
         pos[i] = pos[p] + 0.1 * d
-    count = np.ones(node_count)
+    below = np.ones(node_count)
     for i in range(node_count - 1, 0, -1):
-        count[parent[i]] += count[i]
-    radius = 0.003 * np.sqrt(count)
+        below[parent[i]] += below[i]
+    return pos, parent, 0.003 * np.sqrt(below)
+
+
+def tree_from_arrays(pos, parent, radius):
+    """A NodeTree with a node on every point of the tree given by its arrays."""
+    n = pos.shape[0]
     skeleton = TreeSkeleton(point_position=pos, point_parent=parent, point_radius=radius,
-                            point_branch=np.zeros(node_count, dtype=np.int64),
-                            point_order=np.zeros(node_count, dtype=np.int64))
+                            point_branch=np.zeros(n, dtype=np.int64), point_order=np.zeros(n, dtype=np.int64))
     return node_tree_every_point(skeleton)
 
 

@@ -204,22 +204,22 @@ def tree_solve(diag: np.ndarray, off: np.ndarray, parent: np.ndarray, rhs: np.nd
 # -- the model's twist (quasi-static, eliminated at each evaluation) -------------------------------
 
 
-def prepare_twist(model) -> None:
-    """Index arrays of the twist solve, into ``model._derived``: H's constant part, its tree structure."""
-    w = model._derived
+def twist_solve_constants(model, alpha: np.ndarray) -> tuple:
+    """The twist solve's constant part from the model's public arrays.
+
+    Returns ``(tk, tb, kt, diag, off, parent)``: each pair's kept and base twist unknown (the last
+    pairs' missing one mapped to ``t``, one past the end), the pair twist stiffness, H's diagonal and
+    off-diagonal (the twist unknown's coupling to its parent's) and the parent of each twist unknown (-1 at
+    the root). H is a tree: unknowns must follow their parent's.
+    """
     t = model.twist_node.shape[0]
-    tk = model.pair_twist[:, 0]
-    tb = model.pair_twist[:, 1]
+    tk = np.asarray(model.pair_twist[:, 0], dtype=np.int64)
+    tb = np.asarray(model.pair_twist[:, 1], dtype=np.int64)
     tk_ext = np.where(tk < 0, t, tk).astype(np.int64)
     tb_ext = np.where(tb < 0, t, tb).astype(np.int64)
     kt = np.ascontiguousarray(model.pair_twist_stiffness, dtype=np.float64)
-    alpha = w["alpha"]
-    w["tw_k"] = tk_ext
-    w["tw_b"] = tb_ext
-    w["tw_kt"] = kt
-    w["tw_kt_alpha"] = kt * alpha
-    w["tw_diag"] = (np.bincount(tb_ext, weights=kt, minlength=t + 1)
-                    + np.bincount(tk_ext, weights=kt * alpha * alpha, minlength=t + 1))[:t]
+    diag = (np.bincount(tb_ext, weights=kt, minlength=t + 1)
+            + np.bincount(tk_ext, weights=kt * alpha * alpha, minlength=t + 1))[:t]
     off = np.zeros(t)
     par = np.full(t, -1, dtype=np.int64)
     has = tb >= 0
@@ -227,8 +227,15 @@ def prepare_twist(model) -> None:
     par[tb[has]] = tk[has]
     if np.any(par >= np.arange(t)):
         raise ValueError("SwayModel: twist unknowns must follow their parent's (nodes parents first)")
-    w["tw_off"] = off
-    w["tw_parent"] = par
+    return tk_ext, tb_ext, kt, np.ascontiguousarray(diag, dtype=np.float64), off, par
+
+
+def prepare_twist(model) -> None:
+    """Index arrays of the twist solve, into ``model._derived``: H's constant part, its tree structure."""
+    w = model._derived
+    alpha = w["alpha"]
+    w["tw_k"], w["tw_b"], w["tw_kt"], w["tw_diag"], w["tw_off"], w["tw_parent"] = twist_solve_constants(model, alpha)
+    w["tw_kt_alpha"] = w["tw_kt"] * alpha
 
 
 def twist_buffers(model, w: dict) -> None:

@@ -127,25 +127,14 @@ class ExplicitKernel:
 
     @staticmethod
     def _torsion_arrays(model, alpha):
-        """The twist solve's constant part (see SwayModel._prepare_torsion), or empty arrays."""
+        """The twist solve's constant part (sway.forces.torsion.twist_solve_constants), or empty arrays."""
         p = int(model.pair_node.shape[0])
         if not model.torsion:
             z = np.zeros(0)
             return (False, np.zeros(p, np.int64), np.zeros(p, np.int64), np.zeros(p), z, z, np.zeros(0, np.int64))
-        t = int(model.twist_node.shape[0])
-        tk = _i64(model.pair_twist[:, 0])
-        tb = _i64(model.pair_twist[:, 1])
-        tk_ext = np.where(tk < 0, t, tk).astype(np.int64)
-        tb_ext = np.where(tb < 0, t, tb).astype(np.int64)
-        kt = _f64(model.pair_twist_stiffness)
-        diag = (np.bincount(tb_ext, weights=kt, minlength=t + 1)
-                + np.bincount(tk_ext, weights=kt * alpha * alpha, minlength=t + 1))[:t]
-        off = np.zeros(t)
-        par = np.full(t, -1, dtype=np.int64)
-        has = tb >= 0
-        off[tb[has]] = (kt * alpha)[has]
-        par[tb[has]] = tk[has]
-        return (True, tk_ext, tb_ext, kt, _f64(diag), off, par)
+        from sway.forces.torsion import twist_solve_constants
+
+        return (True, *twist_solve_constants(model, alpha))
 
     # -- helpers -------------------------------------------------------------------------------
 
