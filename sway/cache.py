@@ -17,6 +17,9 @@ a cache folder that cannot be written only costs the recomputation (a warning, n
 
 Where: ``$TREESWAY_CACHE_DIR``, else ``$XDG_CACHE_HOME/treesway``, else ``~/.cache/treesway``.
 Off: ``TREESWAY_NO_CACHE=1`` in the environment (or ``cache=False`` where a function takes it).
+Size: each kind's folder is held under ``$TREESWAY_CACHE_MAX_MB`` megabytes (default
+:data:`DEFAULT_MAX_MB`): after a store, the least recently used files (a hit counts as a use) are
+removed until it fits, so a forest of thousands of trees cannot fill the disk.
 """
 
 from __future__ import annotations
@@ -38,10 +41,13 @@ from growth.atomic import atomic_output
 
 __all__ = [
     "CACHE_DIR_ENV",
+    "CACHE_MAX_MB_ENV",
+    "DEFAULT_MAX_MB",
     "NO_CACHE_ENV",
     "CacheWarning",
     "cache_dir",
     "cache_enabled",
+    "cache_max_bytes",
     "clear_cache",
     "digest",
     "load_arrays",
@@ -52,6 +58,10 @@ __all__ = [
 CACHE_DIR_ENV = "TREESWAY_CACHE_DIR"
 #: environment variable switching the cache off ("1", "true", "yes", "on")
 NO_CACHE_ENV = "TREESWAY_NO_CACHE"
+#: environment variable: the most megabytes one kind's folder may hold (least recently used go first)
+CACHE_MAX_MB_ENV = "TREESWAY_CACHE_MAX_MB"
+#: default of that bound [MB]
+DEFAULT_MAX_MB = 2048.0
 #: version of the file layout written by :func:`store_arrays` (part of every file, checked on load)
 FILE_FORMAT = 1
 
@@ -222,7 +232,53 @@ def load_arrays(
     if reason is not None:
         _discard(path, reason)
         return None
+    try:
+        os.utime(path)  # a hit is a use: the eviction keeps the recently used
+    except OSError:
+        pass
     return {k: v for k, v in data.items() if k not in (_KEY, _FORMAT)}
+
+
+def cache_max_bytes() -> int:
+    """The most bytes one kind's folder may hold: ``$TREESWAY_CACHE_MAX_MB`` megabytes (default 2048)."""
+    text = os.environ.get(CACHE_MAX_MB_ENV, "").strip()
+    if not text:
+        return int(DEFAULT_MAX_MB * 1e6)
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = float("nan")
+    if not (mb >= 0.0 and np.isfinite(mb)):
+        warnings.warn(CacheWarning(f"treesway cache: {CACHE_MAX_MB_ENV} must be a number of megabytes >= 0, "
+                                   f"got {text!r}; using {DEFAULT_MAX_MB:g}"), stacklevel=3)
+        return int(DEFAULT_MAX_MB * 1e6)
+    return int(mb * 1e6)
+
+
+def _evict(folder: Path, keep: Path, max_bytes: int) -> int:
+    """Remove the least recently used ``.npz`` files of ``folder`` (never ``keep``) until it holds at most
+    ``max_bytes``; returns how many were removed."""
+    entries = []
+    for f in folder.glob("*.npz"):
+        try:
+            st = f.stat()
+        except OSError:
+            continue
+        entries.append((st.st_mtime, f.name, st.st_size, f))
+    total = sum(e[2] for e in entries)
+    removed = 0
+    for _, _, size, f in sorted(entries):
+        if total <= max_bytes:
+            break
+        if f == keep:
+            continue
+        try:
+            f.unlink()
+        except OSError:
+            continue
+        total -= size
+        removed += 1
+    return removed
 
 
 def store_arrays(
@@ -254,6 +310,7 @@ def store_arrays(
         warnings.warn(CacheWarning(f"treesway cache: could not write {str(path)!r} ({exc}); continuing without it"),
                       stacklevel=2)
         return None
+    _evict(path.parent, path, cache_max_bytes())
     return path
 
 

@@ -137,3 +137,26 @@ def test_an_unwritable_cache_folder_warns_and_continues(tmp_path):
     with pytest.warns(CacheWarning, match="could not write"):
         assert store_arrays("demo", KEY, {"x": np.zeros(2)}, folder=blocked) is None
     assert blocked.read_text().startswith("a file")
+
+
+def test_a_full_cache_drops_the_least_recently_used_files(monkeypatch, tmp_path):
+    import os
+
+    arrays = {"a": np.zeros(25_000)}  # 200 kB each
+    keys = [digest("lru", i) for i in range(4)]
+    paths = []
+    for i, key in enumerate(keys[:3]):
+        paths.append(store_arrays("demo", key, arrays, folder=tmp_path))
+        os.utime(paths[-1], (1000.0 + i, 1000.0 + i))  # stored in this order, a second apart
+    size = paths[0].stat().st_size
+    assert load_arrays("demo", keys[0], folder=tmp_path) is not None  # a hit: the oldest becomes the newest
+    monkeypatch.setenv("TREESWAY_CACHE_MAX_MB", str(3.5 * size / 1e6))  # room for three files, not four
+    store_arrays("demo", keys[3], arrays, folder=tmp_path)
+    kept = {p.stem for p in (tmp_path / "demo").glob("*.npz")}
+    assert kept == {keys[0], keys[2], keys[3]}  # the least recently used (keys[1]) went
+    monkeypatch.setenv("TREESWAY_CACHE_MAX_MB", "0")  # nothing may stay but the file just written
+    store_arrays("demo", keys[1], arrays, folder=tmp_path)
+    assert {p.stem for p in (tmp_path / "demo").glob("*.npz")} == {keys[1]}
+    monkeypatch.setenv("TREESWAY_CACHE_MAX_MB", "lots")
+    with pytest.warns(CacheWarning, match="TREESWAY_CACHE_MAX_MB"):
+        assert store_arrays("demo", keys[2], arrays, folder=tmp_path) is not None
