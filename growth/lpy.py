@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 import re
 
-from growth.lsystem import LSystem, Production, RuleError, _SuccessorModule
+from growth.lsystem import LSystem, Production, RuleError, _SuccessorModule, split_parameters
 from growth.lsystem_expr import FUNCTIONS, ExpressionError, compile_expression
 from growth.skeleton import TurtleSettings
 from growth.word import Module
@@ -224,21 +224,8 @@ def _scan_word(text: str, line: int, column0: int, ctx: _Ctx, *, balanced: bool 
             raise ctx.error(f"unexpected {c!r} at {line}:{col} in an L-Py word", line, col)
         params: list[tuple[str, int]] = []
         if i < n and text[i] == "(":
-            depth, start, j = 0, i + 1, i
-            while j < n:
-                ch = text[j]
-                if ch == "(":
-                    depth += 1
-                elif ch == ")":
-                    depth -= 1
-                    if depth == 0:
-                        params.append((text[start:j], column0 + start))
-                        break
-                elif ch == "," and depth == 1:
-                    params.append((text[start:j], column0 + start))
-                    start = j + 1
-                j += 1
-            else:
+            params, j = split_parameters(text, i, column0)
+            if j < 0:
                 raise ctx.error(f"unclosed '(' at {line}:{column0 + i}", line, column0 + i)
             if len(params) == 1 and not params[0][0].strip():
                 params = []

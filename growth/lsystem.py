@@ -807,23 +807,8 @@ def _scan_modules(text: str, column0: int, place: dict, *, allow_unbalanced: boo
         i += len(c)
         params: list[tuple[str, int]] = []
         if i < n and text[i] == "(":
-            depth = 0
-            start = i + 1
-            j = i
-            while j < n:
-                ch = text[j]
-                if ch == "(":
-                    depth += 1
-                elif ch == ")":
-                    depth -= 1
-                    if depth == 0:
-                        params.append((text[start:j], column0 + start))
-                        break
-                elif ch == "," and depth == 1:
-                    params.append((text[start:j], column0 + start))
-                    start = j + 1
-                j += 1
-            else:
+            params, j = split_parameters(text, i, column0)
+            if j < 0:
                 raise RuleError(
                     f"unclosed '(' after module {c!r}", line=place["line"], column=column0 + i, source=place["source"]
                 )
@@ -860,6 +845,30 @@ def _scan_modules(text: str, column0: int, place: dict, *, allow_unbalanced: boo
 
 #: multi-character turtle modules of the rule text (cpfg/L-Py spelling): elasticity, tropism, ``$``.
 AT_MODULES = ("@Ts", "@Tp", "@v")
+
+
+def split_parameters(text: str, i: int, column0: int = 0) -> tuple[list[tuple[str, int]], int]:
+    """The top-level comma-separated parameters of the parenthesis opening at ``text[i]``.
+
+    Returns ``([(parameter text, column), ...], index of the closing ')')``; the index is -1 when the
+    parenthesis is never closed. Columns are ``column0`` + the parameter's index in ``text``.
+    """
+    params: list[tuple[str, int]] = []
+    depth, start, j, n = 0, i + 1, i, len(text)
+    while j < n:
+        ch = text[j]
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+            if depth == 0:
+                params.append((text[start:j], column0 + start))
+                return params, j
+        elif ch == "," and depth == 1:
+            params.append((text[start:j], column0 + start))
+            start = j + 1
+        j += 1
+    return params, -1
 
 
 def _at_name(text: str, i: int) -> str:
